@@ -1,0 +1,42 @@
+# The two entry points of the README: `make demo` (main job) and `make test`.
+# Both set up everything on a fresh machine: Debian packages, the venv, the Python packages.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+# Debian packages: a C compiler for the FMUs, the libraries Qt needs without a screen,
+# poppler and Xvfb for looking at reports and windows.
+APT_PACKAGES := gcc libc6-dev libegl1 libgl1 libxkbcommon0 libfontconfig1 libglib2.0-0 libdbus-1-3 poppler-utils xvfb
+
+.PHONY: demo test bench fmus system-deps clean
+
+demo: $(STAMP)
+	$(BIN)/fatigue-opt demo --out out/demo
+
+test: $(STAMP)
+	QT_QPA_PLATFORM=offscreen $(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python -m bench
+
+fmus: $(STAMP)
+	$(BIN)/fatigue-opt build
+
+system-deps:
+	@missing=$$(for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages: $$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
+	  $$SUDO apt-get install -y --no-install-recommends $$missing || \
+	  { $$SUDO apt-get update && $$SUDO apt-get install -y --no-install-recommends $$missing; }; \
+	fi
+
+$(STAMP): pyproject.toml
+	$(MAKE) system-deps
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test]'
+	touch $@
+
+clean:
+	rm -rf build out

@@ -1,0 +1,135 @@
+"""C sources of one FMU: CasADi-generated model functions and the model's variable table.
+
+The generic runtime (runtime/*.c) is copied beside them unchanged; only model.c and
+<id>_functions.c differ from model to model.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import casadi as ca
+
+from .errors import ModelError
+from .layout import Layout
+
+RUNTIME = Path(__file__).parent / "runtime"
+_KINDS = {"time": "VK_TIME", "parameter": "VK_PARAMETER", "constant": "VK_CONSTANT",
+          "calculated": "VK_CALCULATED", "input": "VK_INPUT", "state": "VK_STATE",
+          "derivative": "VK_DERIVATIVE", "algebraic": "VK_ALGEBRAIC"}
+FUNCTION_NAMES = ("ode", "alg", "jvp", "vjp", "events", "calc", "x0", "parameter_checks", "state_checks")
+
+
+def model_functions(layout: Layout) -> list[ca.Function]:
+    """The CasADi functions the runtime calls, in FUNCTION_NAMES order (see fmu_model.h)."""
+    m = layout.model
+    prefix = layout.identifier
+    args = [m.t, m.x, m.u, m.p, m.r]
+    nx, nu, nz = m.x.numel(), m.u.numel(), m.z.numel()
+    out = ca.vertcat(m.dx, m.z)
+    known = ca.vertcat(m.x, m.u)
+    seed_x, seed_u = ca.SX.sym("seed_x", nx), ca.SX.sym("seed_u", nu)
+    bar_dx, bar_z = ca.SX.sym("bar_dx", nx), ca.SX.sym("bar_z", nz)
+    if out.numel() and known.numel():
+        forward = ca.jtimes(out, known, ca.vertcat(seed_x, seed_u))
+        reverse = ca.jtimes(out, known, ca.vertcat(bar_dx, bar_z), True)
+    else:
+        forward, reverse = ca.SX.zeros(out.numel()), ca.SX.zeros(known.numel())
+    checks = lambda cs: ca.vertcat(*[c.expr for c in cs]) if cs else ca.SX(0, 1)  # noqa: E731
+    definitions = {
+        "ode": (args, [m.dx]),
+        "alg": (args, [m.z]),
+        "jvp": (args + [seed_x, seed_u], [forward[:nx], forward[nx:]]),
+        "vjp": (args + [bar_dx, bar_z], [reverse[:nx], reverse[nx:]]),
+        "events": ([m.p], [m.tau]),
+        "calc": ([m.p], [m.calc]),
+        "x0": ([m.p], [m.x0]),
+        "parameter_checks": ([m.p], [checks(m.parameter_checks)]),
+        "state_checks": (args, [checks(m.state_checks)]),
+    }
+    functions = []
+    for name in FUNCTION_NAMES:
+        inputs, outputs = definitions[name]
+        try:
+            functions.append(ca.Function(f"{prefix}_{name}", inputs, outputs))
+        except RuntimeError as exc:
+            raise ModelError(f"{name} of {m.flat.name} depends on a variable it may not use: {exc}",
+                             m.flat.file) from None
+    return functions
+
+
+def write_sources(layout: Layout, token: str, tolerance: float, version: int, directory: Path) -> list[str]:
+    """Write every C source and header of the FMI `version` FMU into `directory`; return their names."""
+    directory.mkdir(parents=True, exist_ok=True)
+    functions_file = f"{layout.identifier}_functions.c"
+    generator = ca.CodeGenerator(functions_file, {"with_header": True, "casadi_int": "long long int"})
+    for f in model_functions(layout):
+        generator.add(f)
+    generator.generate(str(directory) + "/")
+    (directory / "model.c").write_text(_model_table(layout, token, tolerance))
+    names = [functions_file, functions_file[:-2] + ".h", "model.c"]
+    runtime = [RUNTIME / n for n in ("fmu_model.h", "fmu_core.h", "fmu_core.c", f"fmi{version}_api.c")]
+    for path in runtime + sorted((RUNTIME / f"fmi{version}").glob("*.h")):
+        (directory / path.name).write_text(path.read_text())
+        names.append(path.name)
+    return sorted(names)
+
+
+def _c_string(text: str) -> str:
+    out = []
+    for byte in text.encode("utf-8"):
+        char = chr(byte)
+        if char in '"\\':
+            out.append("\\" + char)
+        elif 32 <= byte < 127:
+            out.append(char)
+        else:
+            out.append("\\%03o" % byte)
+    return '"' + "".join(out) + '"'
+
+
+def _c_double(value: float | None, default: str) -> str:
+    if value is None:
+        return default
+    if math.isinf(value):
+        return "HUGE_VAL" if value > 0 else "-HUGE_VAL"
+    return repr(float(value))
+
+
+def _int_array(name: str, values: list[int]) -> str:
+    body = ", ".join(str(v) for v in values) if values else "0"  # C has no empty arrays
+    return f"static const int {name}[] = {{{body}}};\n"
+
+
+def _string_array(name: str, values: list[str]) -> str:
+    body = ", ".join(_c_string(v) for v in values) if values else "0"
+    return f"static const char *const {name}[] = {{{body}}};\n"
+
+
+def _model_table(layout: Layout, token: str, tolerance: float) -> str:
+    m = layout.model
+    rows = []
+    for v in layout.variables:
+        tunable = 1 if v.variability == "tunable" else 0
+        rows.append(f"    {{{_c_string(v.name)}, {_KINDS[v.kind]}, {v.index}, {int(v.integer)}, {tunable}, "
+                    f"{_c_double(v.start, '0.0')}, {_c_double(v.min, '-HUGE_VAL')}, {_c_double(v.max, 'HUGE_VAL')}}}")
+    checks = m.parameter_checks + m.state_checks
+    functions = ",\n    ".join(f"{{{layout.identifier}_{n}, {layout.identifier}_{n}_work}}" for n in FUNCTION_NAMES)
+    return (
+        f"/* Generated by fmu_build from {m.flat.name}: the model's variable table. */\n"
+        "#include <math.h>\n\n"
+        '#include "fmu_model.h"\n'
+        f'#include "{layout.identifier}_functions.h"\n\n'
+        "static const VariableInfo VARIABLES[] = {\n" + ",\n".join(rows) + "\n};\n"
+        + _int_array("STATE_VR", [v.vr for v in layout.by_kind("state")])
+        + _int_array("START_EXACT", [int(e) for e in m.x0_exact])
+        + _string_array("CHECK_MESSAGES", [c.assertion.message for c in checks])
+        + _string_array("CHECK_NAMES", [c.element for c in checks])
+        + "\nconst ModelInfo MODEL_INFO = {\n"
+        f"    {_c_string(layout.identifier)}, {_c_string(token)},\n"
+        f"    {m.x.numel()}, {m.u.numel()}, {m.p.numel()}, {m.calc.numel()}, {m.z.numel()}, {m.r.numel()},\n"
+        f"    {len(layout.variables)}, VARIABLES, STATE_VR, START_EXACT,\n"
+        f"    {len(m.parameter_checks)}, {len(m.state_checks)}, CHECK_MESSAGES, CHECK_NAMES,\n"
+        f"    {functions},\n"
+        f"    {tolerance!r}\n"
+        "};\n")

@@ -1,0 +1,247 @@
+"""Back end: a flat model's residual equations -> explicit ODE with time events.
+
+The residuals of the supported models are affine in the unknowns (the states' derivatives
+and the algebraic variables), so block-triangular ordering and one symbolic linear solve per
+block give the explicit form dx = f(t, x, u, p, r) and the algebraic variables
+z = g(t, x, u, p, r). Comparisons of `time` with parameter expressions become relation
+variables r_j = [t >= tau_j(p)] that change only at the time events tau_j; any other
+discontinuity (a comparison involving states, floor of time, ...) is refused with a message.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import maximum_bipartite_matching
+
+from .errors import ModelError
+from .frontend import Assertion, FlatModel, Variable
+
+MAX_LINEAR_BLOCK = 8  # largest linear algebraic loop solved symbolically
+_DISCONTINUOUS = {ca.OP_FLOOR, ca.OP_CEIL, ca.OP_FMOD, ca.OP_SIGN, ca.OP_REMAINDER}
+
+
+@dataclass
+class Check:
+    """A Modelica assert translated to an expression that is 1 while the condition holds."""
+
+    assertion: Assertion
+    element: str  # the indicator variable (for arrays, with its index)
+    expr: ca.SX
+
+
+@dataclass
+class ExplicitModel:
+    flat: FlatModel
+    parameters: list[Variable]  # free parameters, settable (Real and Integer)
+    constants: list[Variable]  # parameters no equation uses (structural such as array sizes)
+    calculated: list[Variable]  # parameters bound to expressions of other parameters
+    inputs: list[Variable]
+    states: list[Variable]
+    algebraics: list[Variable]  # exposed algebraic variables (without assertion indicators)
+    t: ca.SX
+    x: ca.SX
+    u: ca.SX
+    p: ca.SX
+    r: ca.SX  # relation values, 0 or 1
+    dx: ca.SX  # f(t, x, u, p, r)
+    z: ca.SX  # g(t, x, u, p, r)
+    calc: ca.SX  # calculated parameters from p
+    x0: ca.SX  # state start values from p (numeric where fixed)
+    x0_exact: list[bool]  # True where the start value is a number the user may set
+    tau: ca.SX  # event time of each relation, from p
+    parameter_checks: list[Check]  # asserts on parameters only
+    state_checks: list[Check]  # asserts that involve time, states or inputs
+
+    @property
+    def name(self) -> str:
+        return self.flat.short_name
+
+
+def make_explicit(flat: FlatModel) -> ExplicitModel:
+    variables = flat.variables
+    params_all = [v for v in variables if v.role == "parameter"]
+    bound = [v for v in params_all if v.start_expr is not None]
+    free = [v for v in params_all if v.start_expr is None]
+    inputs = [v for v in variables if v.role == "input"]
+    states = [v for v in variables if v.role == "state"]
+    algebraic = [v for v in variables if v.role == "algebraic"]
+
+    residuals = flat.residuals
+    if bound:
+        residuals = ca.substitute(residuals, ca.vertcat(*[v.sym for v in bound]),
+                                  ca.vertcat(*[v.start_expr for v in bound]))
+    unknowns = [v.der_sym for v in states] + [v.sym for v in algebraic]
+    names = [f"der({v.name})" for v in states] + [v.name for v in algebraic]
+    _check_balanced(flat, residuals, unknowns, names)
+    solution = _solve_affine(flat, residuals, unknowns, names)
+
+    t = flat.time
+    x = _col([v.sym for v in states])
+    u = _col([v.sym for v in inputs])
+    p = _col([v.sym for v in free])
+    dx = _col(solution[: len(states)])
+    z_all = solution[len(states):]
+
+    indicator = {v.name: z for v, z in zip(algebraic, z_all) if _indicator_of(flat, v.name) is not None}
+    exposed = [v for v in algebraic if v.name not in indicator]
+    z = _col([zz for v, zz in zip(algebraic, z_all) if v.name not in indicator])
+    checks = [(_indicator_of(flat, name), name, expr) for name, expr in indicator.items()]
+
+    # One pass lifts every time relation, so the same comparison gets one relation variable.
+    n_dx, n_z = dx.numel(), z.numel()
+    lifted, r, tau = _lift_time_relations(flat, t, ca.vertcat(x, u), p,
+                                          ca.vertcat(dx, z, _col([c[2] for c in checks])))
+    dx, z = lifted[:n_dx], lifted[n_dx:n_dx + n_z]
+    check_exprs = [lifted[n_dx + n_z + k] for k in range(len(checks))]
+
+    varying = ca.vertcat(t, x, u, r)
+    parameter_checks, state_checks = [], []
+    for (assertion, name, _), expr in zip(checks, check_exprs):
+        target = state_checks if ca.depends_on(expr, varying) else parameter_checks
+        target.append(Check(assertion, name, expr))
+
+    x0 = _col([v.start_expr if v.start_expr is not None else (v.start or 0.0) for v in states])
+    x0_exact = [v.start_expr is None for v in states]
+    calc = _col([v.start_expr for v in bound])
+
+    used = ca.vertcat(dx, z, x0, calc, tau, *[c.expr for c in parameter_checks + state_checks])
+    constants = [v for v in free if not ca.depends_on(used, v.sym)]
+    parameters = [v for v in free if v not in constants]
+    p = _col([v.sym for v in parameters])
+    return ExplicitModel(flat, parameters, constants, bound, inputs, states, exposed,
+                         t, x, u, p, r, dx, z, calc, x0, x0_exact, tau, parameter_checks, state_checks)
+
+
+def _col(items) -> ca.SX:
+    return ca.vertcat(*items) if items else ca.SX(0, 1)
+
+
+def _indicator_of(flat: FlatModel, name: str) -> Assertion | None:
+    base = name.split("[")[0].split(".")[-1]
+    return flat.assertions.get(base)
+
+
+def _check_balanced(flat: FlatModel, residuals: ca.SX, unknowns: list, names: list[str]):
+    n_eq, n_unknown = residuals.numel(), len(unknowns)
+    sparsity = ca.jacobian(residuals, _col(unknowns)).sparsity() if n_unknown else None
+    rows, cols = (sparsity.get_triplet() if sparsity is not None else ([], []))
+    graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_eq, n_unknown))
+    match = maximum_bipartite_matching(graph, perm_type="column") if n_eq and n_unknown else np.array([], int)
+    matched_cols = {int(c) for c in match if c >= 0}
+    undetermined = [names[c] for c in range(n_unknown) if c not in matched_cols]
+    if n_eq != n_unknown or undetermined:
+        detail = ""
+        if undetermined:
+            detail = "; no equation determines " + ", ".join(undetermined[:10])
+            line = flat.locate(undetermined[0].removeprefix("der(").rstrip(")"))
+        else:
+            line = None
+        raise ModelError(f"unbalanced model {flat.name}: {n_eq} equations for {n_unknown} unknowns "
+                         f"(derivatives of states and algebraic variables){detail}", flat.file, line)
+
+
+def _solve_affine(flat: FlatModel, residuals: ca.SX, unknowns: list, names: list[str]) -> list[ca.SX]:
+    """Solve the residuals block by block (block-triangular order); each block must be affine
+    in its own unknowns once the unknowns of earlier blocks are substituted."""
+    w = _col(unknowns)
+    n = len(unknowns)
+    if n == 0:
+        return []
+    incidence = ca.jacobian(residuals, w).sparsity()
+    _, rowperm, colperm, rowblock, colblock, _, _ = incidence.btf()
+    blocks = [([rowperm[i] for i in range(rowblock[b], rowblock[b + 1])],
+               [colperm[j] for j in range(colblock[b], colblock[b + 1])]) for b in range(len(rowblock) - 1)]
+    depends: dict[int, set[int]] = {}  # equation -> unknowns it contains
+    for row, col in zip(*incidence.get_triplet()):
+        depends.setdefault(row, set()).add(col)
+    solved: dict[int, ca.SX] = {}
+    pending = blocks
+    while pending:
+        done = []
+        for rows, cols in pending:
+            earlier = sorted(set().union(*(depends.get(r, set()) for r in rows)) - set(cols))
+            if not set(earlier) <= solved.keys():
+                continue
+            block = residuals[rows]
+            if earlier:
+                block = ca.substitute(block, _col([unknowns[c] for c in earlier]), _col([solved[c] for c in earlier]))
+            own = _col([unknowns[c] for c in cols])
+            jac = ca.jacobian(block, own)
+            if ca.depends_on(jac, own):
+                raise ModelError("nonlinear algebraic loop: the equations that determine "
+                                 + ", ".join(names[c] for c in cols[:10])
+                                 + " are not affine in them (only explicit or linear equations are supported)",
+                                 flat.file, flat.locate(names[cols[0]].removeprefix("der(").rstrip(")")))
+            if len(cols) > MAX_LINEAR_BLOCK:
+                raise ModelError(f"linear algebraic loop of {len(cols)} variables ("
+                                 + ", ".join(names[c] for c in cols[:5]) + ", ...) is too large",
+                                 flat.file, flat.locate(names[cols[0]]))
+            rhs = -ca.substitute(block, own, ca.DM.zeros(len(cols)))
+            values = rhs / jac if len(cols) == 1 else ca.solve(jac, rhs)
+            for k, c in enumerate(cols):
+                solved[c] = values[k]
+            done.append((rows, cols))
+        if not done:
+            raise ModelError("the equations cannot be ordered for solution (singular system)", flat.file)
+        pending = [b for b in pending if b not in done]
+    return [solved[c] for c in range(n)]
+
+
+def _lift_time_relations(flat: FlatModel, t: ca.SX, xu: ca.SX, p: ca.SX, exprs: ca.SX):
+    """Rebuild `exprs` with every comparison of time against parameters replaced by r_j."""
+    f = ca.Function("lift", [t, xu, p], [exprs])
+    inputs = [t, xu, p]
+    work: dict[int, ca.SX] = {}
+    out = [ca.SX(0)] * exprs.numel()
+    relations: dict[str, int] = {}
+    r_syms: list[ca.SX] = []
+    taus: list[ca.SX] = []
+
+    def relation(op, a, b):
+        d = b - a  # a < b  <=>  d > 0
+        if ca.depends_on(d, xu):
+            raise ModelError(f"comparison {a} vs {b} involves states or inputs: state events are not "
+                             "supported (only comparisons of time with parameter expressions)", flat.file)
+        if not ca.depends_on(d, t):
+            return ca.SX.binary(op, a, b)
+        if op in (ca.OP_EQ, ca.OP_NE):
+            raise ModelError(f"equality comparison with time ({a} vs {b}) is not supported", flat.file)
+        k = ca.jacobian(d, t)
+        if not k.is_constant() or float(ca.evalf(k)) == 0.0:
+            raise ModelError(f"comparison {a} vs {b} is not linear in time", flat.file)
+        slope = float(ca.evalf(k))
+        tau = ca.simplify(-ca.substitute(d, t, 0) / slope)
+        key = str(tau)
+        if key not in relations:
+            relations[key] = len(r_syms)
+            r_syms.append(ca.SX.sym(f"r{len(r_syms)}"))
+            taus.append(tau)
+        r = r_syms[relations[key]]
+        # Relations are right-continuous: after the event at tau, t >= tau holds.
+        return r if slope > 0 else 1 - r
+
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        i_arg = f.instruction_input(k)
+        o_arg = f.instruction_output(k)
+        if op == ca.OP_CONST:
+            work[o_arg[0]] = ca.SX(f.instruction_constant(k))
+        elif op == ca.OP_INPUT:
+            work[o_arg[0]] = inputs[i_arg[0]][i_arg[1]]
+        elif op == ca.OP_OUTPUT:
+            out[o_arg[1]] = work[i_arg[0]]
+        elif op in (ca.OP_LT, ca.OP_LE, ca.OP_EQ, ca.OP_NE):
+            work[o_arg[0]] = relation(op, work[i_arg[0]], work[i_arg[1]])
+        elif op in _DISCONTINUOUS and ca.depends_on(work[i_arg[0]], ca.vertcat(t, xu)):
+            raise ModelError("floor/ceil/mod/sign of a time-varying expression is not supported "
+                             f"(it would need state events): {work[i_arg[0]]}", flat.file)
+        elif len(i_arg) == 1:
+            work[o_arg[0]] = ca.SX.unary(op, work[i_arg[0]])
+        elif len(i_arg) == 2:
+            work[o_arg[0]] = ca.SX.binary(op, work[i_arg[0]], work[i_arg[1]])
+        else:
+            raise ModelError(f"unsupported operation (CasADi op {op}) in the equations", flat.file)
+    return ca.vertcat(*out) if out else ca.SX(0, 1), _col(r_syms), _col(taus)

@@ -1,0 +1,942 @@
+/* Generic FMI runtime, see fmu_core.h. */
+#include "fmu_core.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define MAX_STEPS_PER_CALL 1000000L
+#define DRIFT_TOLERANCE 1e-9 /* relative: a communication point this close counts as equal */
+
+/* ------------------------------------------------------------------------------------- */
+/* logging and errors */
+
+static const char *status_name(Status s) {
+    switch (s) {
+    case ST_OK: return "OK";
+    case ST_WARNING: return "Warning";
+    case ST_DISCARD: return "Discard";
+    case ST_ERROR: return "Error";
+    default: return "Fatal";
+    }
+}
+
+static void vlog(Instance *inst, Status status, const char *category, const char *fmt, va_list ap) {
+    char message[1024];
+    if (!inst || !inst->sink) return;
+    if (status == ST_OK && !inst->logging_on) return;
+    vsnprintf(message, sizeof message, fmt, ap);
+    inst->sink(inst, status, category ? category : status_name(status), message);
+}
+
+void core_log(Instance *inst, Status status, const char *category, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(inst, status, category, fmt, ap);
+    va_end(ap);
+}
+
+Status core_fail(Instance *inst, Status status, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(inst, status, status >= ST_ERROR ? "logStatusError" : "logStatusWarning", fmt, ap);
+    va_end(ap);
+    if (status == ST_FATAL) inst->mode = M_FATAL;
+    else if (status == ST_ERROR) inst->mode = M_ERROR;
+    return status;
+}
+
+static const char *mode_name(Mode mode) {
+    switch (mode) {
+    case M_INSTANTIATED: return "Instantiated";
+    case M_INIT: return "Initialization Mode";
+    case M_EVENT: return "Event Mode";
+    case M_CONTINUOUS: return "Continuous-Time Mode";
+    case M_STEP: return "Step Mode";
+    case M_TERMINATED: return "Terminated";
+    case M_ERROR: return "Error (reset or free the instance)";
+    default: return "Fatal (only free the instance)";
+    }
+}
+
+int core_refuse(Instance *inst, const char *function, int allowed) {
+    if (inst->mode & allowed) return 0;
+    if (inst->mode == M_FATAL) {
+        core_log(inst, ST_FATAL, "logStatusFatal", "%s: not allowed, the instance had a fatal error", function);
+        return 1;
+    }
+    core_fail(inst, ST_ERROR, "%s: not allowed in %s", function, mode_name(inst->mode));
+    return 1;
+}
+
+int core_null(Instance *inst, const char *function, const void *pointer, const char *what) {
+    if (pointer) return 0;
+    core_fail(inst, ST_ERROR, "%s: argument %s is NULL", function, what);
+    return 1;
+}
+
+/* ------------------------------------------------------------------------------------- */
+/* CasADi calls */
+
+static int call(Instance *inst, const CasadiFunction *f, const double *const *in, int n_in,
+                double *const *out, int n_out) {
+    casadi_int sz_arg, sz_res, sz_iw, sz_w;
+    int i;
+    f->work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    for (i = 0; i < sz_arg; i++) inst->arg[i] = i < n_in ? in[i] : NULL;
+    for (i = 0; i < sz_res; i++) inst->res[i] = i < n_out ? out[i] : NULL;
+    return f->eval(inst->arg, inst->res, inst->iw, inst->w, 0);
+}
+
+static void eval_ode(Instance *inst, double t, const double *x, double *dx) {
+    const double *in[5] = {&t, x, inst->u, inst->p, inst->r};
+    double *out[1] = {dx};
+    call(inst, &inst->m->ode, in, 5, out, 1);
+}
+
+static void ensure_derived(Instance *inst) {
+    const double *in[5];
+    double *out[1];
+    if (inst->derived_valid) return;
+    eval_ode(inst, inst->time, inst->x, inst->dx);
+    in[0] = &inst->time; in[1] = inst->x; in[2] = inst->u; in[3] = inst->p; in[4] = inst->r;
+    out[0] = inst->z;
+    call(inst, &inst->m->alg, in, 5, out, 1);
+    inst->derived_valid = 1;
+}
+
+static void update_relations(Instance *inst) {
+    int j;
+    for (j = 0; j < inst->m->nr; j++) inst->r[j] = inst->time >= inst->tau[j] ? 1.0 : 0.0;
+    inst->derived_valid = 0;
+    inst->k1_valid = 0;
+}
+
+static double next_event_after(const Instance *inst, double t) {
+    double next = HUGE_VAL;
+    int j;
+    for (j = 0; j < inst->m->nr; j++)
+        if (inst->tau[j] > t && inst->tau[j] < next) next = inst->tau[j];
+    return next;
+}
+
+static Status check_bounds(Instance *inst, const VariableInfo *v, double value) {
+    if (value < v->min)
+        return core_fail(inst, ST_ERROR, "%s = %.17g is below its minimum %.17g", v->name, value, v->min);
+    if (value > v->max)
+        return core_fail(inst, ST_ERROR, "%s = %.17g is above its maximum %.17g", v->name, value, v->max);
+    return ST_OK;
+}
+
+/* Recompute what depends on parameters only: calculated parameters, event times, checks. */
+static Status refresh_parameters(Instance *inst) {
+    const ModelInfo *m = inst->m;
+    const double *in[1] = {inst->p};
+    double *out[1];
+    int i, nc = m->n_parameter_checks;
+    double *ok = inst->tau + m->nr; /* scratch: as long as the checks */
+    if (!inst->parameters_dirty) return ST_OK;
+    out[0] = inst->q;
+    call(inst, &m->calc, in, 1, out, 1);
+    out[0] = inst->tau;
+    call(inst, &m->events, in, 1, out, 1);
+    for (i = 0; i < m->nr; i++)
+        if (!isfinite(inst->tau[i]))
+            return core_fail(inst, ST_ERROR, "event time %d is not finite", i + 1);
+    for (i = 0; i < m->nvars; i++)
+        if (m->vars[i].kind == VK_CALCULATED && check_bounds(inst, &m->vars[i], inst->q[m->vars[i].index]) != ST_OK)
+            return ST_ERROR;
+    if (nc > 0) {
+        out[0] = ok;
+        call(inst, &m->parameter_checks, in, 1, out, 1);
+        for (i = 0; i < nc; i++)
+            if (ok[i] == 0.0)
+                return core_fail(inst, ST_ERROR, "assertion failed: %s (%s)", m->check_messages[i], m->check_names[i]);
+    }
+    inst->parameters_dirty = 0;
+    inst->derived_valid = 0;
+    inst->k1_valid = 0;
+    return ST_OK;
+}
+
+static Status check_states(Instance *inst) {
+    const ModelInfo *m = inst->m;
+    const double *in[5] = {&inst->time, inst->x, inst->u, inst->p, inst->r};
+    double *ok = inst->tau + m->nr + m->n_parameter_checks;
+    double *out[1] = {ok};
+    int i;
+    if (m->n_state_checks == 0) return ST_OK;
+    call(inst, &m->state_checks, in, 5, out, 1);
+    for (i = 0; i < m->n_state_checks; i++)
+        if (ok[i] == 0.0)
+            return core_fail(inst, ST_ERROR, "assertion failed at t = %.17g: %s (%s)", inst->time,
+                             m->check_messages[m->n_parameter_checks + i], m->check_names[m->n_parameter_checks + i]);
+    return ST_OK;
+}
+
+/* Start values of the states that are calculated from parameters. */
+static void calculated_starts(Instance *inst) {
+    const ModelInfo *m = inst->m;
+    const double *in[1] = {inst->p};
+    double *x0 = inst->x_new;
+    double *out[1] = {x0};
+    int i;
+    call(inst, &m->x0, in, 1, out, 1);
+    for (i = 0; i < m->nx; i++)
+        if (!m->x0_exact[i]) inst->x[i] = x0[i];
+}
+
+/* ------------------------------------------------------------------------------------- */
+/* life cycle */
+
+static size_t max_work(const ModelInfo *m, casadi_int *arg, casadi_int *res, casadi_int *iw, casadi_int *w) {
+    const CasadiFunction *fs[] = {&m->ode, &m->alg, &m->jvp, &m->vjp, &m->events, &m->calc,
+                                  &m->x0, &m->parameter_checks, &m->state_checks};
+    size_t i;
+    *arg = *res = *iw = *w = 0;
+    for (i = 0; i < sizeof fs / sizeof fs[0]; i++) {
+        casadi_int a, r, i_w, r_w;
+        fs[i]->work(&a, &r, &i_w, &r_w);
+        if (a > *arg) *arg = a;
+        if (r > *res) *res = r;
+        if (i_w > *iw) *iw = i_w;
+        if (r_w > *w) *w = r_w;
+    }
+    return 0;
+}
+
+static char *copy_string(const char *s) {
+    char *c;
+    size_t n;
+    if (!s) return NULL;
+    n = strlen(s) + 1;
+    c = (char *)malloc(n);
+    if (c) memcpy(c, s, n);
+    return c;
+}
+
+void core_reset_values(Instance *inst) {
+    const ModelInfo *m = inst->m;
+    int i;
+    for (i = 0; i < m->nvars; i++) {
+        const VariableInfo *v = &m->vars[i];
+        switch (v->kind) {
+        case VK_PARAMETER: inst->p[v->index] = v->start; break;
+        case VK_INPUT: inst->u[v->index] = v->start; break;
+        case VK_STATE: inst->x[v->index] = v->start; break;
+        default: break;
+        }
+    }
+    memset(inst->q, 0, sizeof(double) * (size_t)m->nq);
+    memset(inst->z, 0, sizeof(double) * (size_t)m->nz);
+    memset(inst->dx, 0, sizeof(double) * (size_t)m->nx);
+    memset(inst->r, 0, sizeof(double) * (size_t)m->nr);
+    inst->time = inst->start_time = 0.0;
+    inst->stop_time = 0.0;
+    inst->stop_time_defined = 0;
+    inst->tolerance = m->default_tolerance;
+    inst->mode = M_INSTANTIATED;
+    inst->derived_valid = 0;
+    inst->parameters_dirty = 1;
+    inst->h = 0.0;
+    inst->k1_valid = 0;
+    inst->n_steps = inst->n_rejected = 0;
+}
+
+Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
+                           const char *resource_dir, LogSink sink, void *log_context, int logging_on) {
+    Instance *inst = (Instance *)calloc(1, sizeof(Instance));
+    casadi_int sz_arg, sz_res, sz_iw, sz_w;
+    size_t n, nx = (size_t)m->nx;
+    int i;
+    if (!inst) return NULL;
+    inst->m = m;
+    inst->type = type;
+    inst->sink = sink;
+    inst->log_context = log_context;
+    inst->logging_on = logging_on;
+    inst->name = copy_string(name ? name : "");
+    inst->resource_dir = copy_string(resource_dir);
+    /* segments, then scratch for checks and derivative seeds */
+    n = 1 + nx + (size_t)m->nu + (size_t)m->np + (size_t)m->nq + (size_t)m->nz + nx + 2 * (size_t)m->nr;
+    inst->n_data = n;
+    n += (size_t)(m->n_parameter_checks + m->n_state_checks) + 2 * (nx + (size_t)m->nu + nx + (size_t)m->nz);
+    n += (DOPRI_STAGES + 2) * nx;
+    inst->data = (double *)calloc(n + 1, sizeof(double));
+    max_work(m, &sz_arg, &sz_res, &sz_iw, &sz_w);
+    inst->arg = (const double **)calloc((size_t)sz_arg + 1, sizeof(double *));
+    inst->res = (double **)calloc((size_t)sz_res + 1, sizeof(double *));
+    inst->iw = (casadi_int *)calloc((size_t)sz_iw + 1, sizeof(casadi_int));
+    inst->w = (double *)calloc((size_t)sz_w + 1, sizeof(double));
+    if (!inst->name || (resource_dir && !inst->resource_dir) || !inst->data || !inst->arg || !inst->res ||
+        !inst->iw || !inst->w) {
+        core_free(inst);
+        return NULL;
+    }
+    inst->x = inst->data + 1;
+    inst->u = inst->x + nx;
+    inst->p = inst->u + m->nu;
+    inst->q = inst->p + m->np;
+    inst->z = inst->q + m->nq;
+    inst->dx = inst->z + m->nz;
+    inst->r = inst->dx + nx;
+    inst->tau = inst->r + m->nr;
+    /* after tau: check results, derivative seeds (see core_directional_derivative) */
+    inst->k[0] = inst->data + n - (DOPRI_STAGES + 2) * nx;
+    for (i = 1; i < DOPRI_STAGES; i++) inst->k[i] = inst->k[i - 1] + nx;
+    inst->x_stage = inst->k[DOPRI_STAGES - 1] + nx;
+    inst->x_new = inst->x_stage + nx;
+    core_reset_values(inst);
+    return inst;
+}
+
+void core_free(Instance *inst) {
+    if (!inst) return;
+    free(inst->name);
+    free(inst->resource_dir);
+    free(inst->data);
+    free((void *)inst->arg);
+    free(inst->res);
+    free(inst->iw);
+    free(inst->w);
+    free(inst);
+}
+
+/* ------------------------------------------------------------------------------------- */
+/* experiment and initialization */
+
+Status core_setup(Instance *inst, int tolerance_defined, double tolerance, double start_time,
+                  int stop_time_defined, double stop_time) {
+    if (!isfinite(start_time))
+        return core_fail(inst, ST_ERROR, "start time %g is not finite", start_time);
+    if (stop_time_defined && !(isfinite(stop_time) && stop_time >= start_time))
+        return core_fail(inst, ST_ERROR, "stop time %g must be finite and not before the start time %g",
+                         stop_time, start_time);
+    if (tolerance_defined) {
+        if (!(isfinite(tolerance) && tolerance > 0.0 && tolerance < 1.0))
+            return core_fail(inst, ST_ERROR, "tolerance %g must be in (0, 1)", tolerance);
+        inst->tolerance = tolerance < 1e-14 ? 1e-14 : tolerance;
+    }
+    inst->start_time = inst->time = start_time;
+    inst->stop_time_defined = stop_time_defined;
+    inst->stop_time = stop_time;
+    return ST_OK;
+}
+
+/* In Initialization Mode the calculated starts follow the parameters. */
+static Status ensure_parameters(Instance *inst) {
+    Status s;
+    int was_dirty = inst->parameters_dirty;
+    if (!was_dirty) return ST_OK;
+    s = refresh_parameters(inst);
+    if (s != ST_OK) return s;
+    if (inst->mode == M_INIT) calculated_starts(inst);
+    if (inst->mode != M_CONTINUOUS) update_relations(inst);
+    return ST_OK;
+}
+
+Status core_enter_initialization(Instance *inst) {
+    inst->mode = M_INIT;
+    inst->time = inst->start_time;
+    inst->parameters_dirty = 1;
+    return ensure_parameters(inst);
+}
+
+Status core_exit_initialization(Instance *inst) {
+    Status s = ensure_parameters(inst);
+    int i;
+    if (s != ST_OK) return s;
+    for (i = 0; i < inst->m->nx; i++)
+        if (!isfinite(inst->x[i]))
+            return core_fail(inst, ST_ERROR, "start value of %s is not finite", inst->m->vars[inst->m->x_vr[i]].name);
+    s = check_states(inst);
+    if (s != ST_OK) return s;
+    update_relations(inst);
+    inst->h = 0.0;
+    inst->mode = inst->type == FMU_ME ? M_EVENT : M_STEP;
+    return ST_OK;
+}
+
+/* ------------------------------------------------------------------------------------- */
+/* variables */
+
+static const VariableInfo *lookup(Instance *inst, unsigned vr, const char *function, int want_integer) {
+    const VariableInfo *v;
+    if (vr >= (unsigned)inst->m->nvars) {
+        core_fail(inst, ST_ERROR, "%s: unknown value reference %u", function, vr);
+        return NULL;
+    }
+    v = &inst->m->vars[vr];
+    if (v->is_integer != want_integer) {
+        core_fail(inst, ST_ERROR, "%s: %s (value reference %u) is %s variable", function, v->name, vr,
+                  v->is_integer ? "an Integer" : "a Real");
+        return NULL;
+    }
+    return v;
+}
+
+static double read_value(Instance *inst, const VariableInfo *v) {
+    switch (v->kind) {
+    case VK_TIME: return inst->time;
+    case VK_PARAMETER: return inst->p[v->index];
+    case VK_CONSTANT: return v->start;
+    case VK_CALCULATED: return inst->q[v->index];
+    case VK_INPUT: return inst->u[v->index];
+    case VK_STATE: return inst->x[v->index];
+    case VK_DERIVATIVE: return inst->dx[v->index];
+    default: return inst->z[v->index];
+    }
+}
+
+static Status prepare_read(Instance *inst) {
+    Status s = ensure_parameters(inst);
+    if (s != ST_OK) return s;
+    ensure_derived(inst);
+    return ST_OK;
+}
+
+Status core_get_real(Instance *inst, const unsigned *vr, size_t n, double *value) {
+    size_t i;
+    Status s;
+    if (n == 0) return ST_OK;
+    if (core_null(inst, "GetReal", vr, "vr") || core_null(inst, "GetReal", value, "value")) return ST_ERROR;
+    if (inst->mode != M_ERROR && (s = prepare_read(inst)) != ST_OK) return s;
+    for (i = 0; i < n; i++) {
+        const VariableInfo *v = lookup(inst, vr[i], "GetReal", 0);
+        if (!v) return ST_ERROR;
+        value[i] = read_value(inst, v);
+    }
+    return ST_OK;
+}
+
+Status core_get_integer(Instance *inst, const unsigned *vr, size_t n, int *value) {
+    size_t i;
+    Status s;
+    if (n == 0) return ST_OK;
+    if (core_null(inst, "GetInteger", vr, "vr") || core_null(inst, "GetInteger", value, "value")) return ST_ERROR;
+    if (inst->mode != M_ERROR && (s = prepare_read(inst)) != ST_OK) return s;
+    for (i = 0; i < n; i++) {
+        const VariableInfo *v = lookup(inst, vr[i], "GetInteger", 1);
+        if (!v) return ST_ERROR;
+        value[i] = (int)read_value(inst, v);
+    }
+    return ST_OK;
+}
+
+/* May `v` be set now? Logs and returns nonzero if not. */
+static int refuse_set(Instance *inst, const VariableInfo *v) {
+    Mode mode = inst->mode;
+    switch (v->kind) {
+    case VK_PARAMETER:
+        if (mode & (M_INSTANTIATED | M_INIT)) return 0;
+        if (v->tunable && (mode & (M_EVENT | M_STEP))) return 0;
+        if (!v->tunable && (mode & (M_EVENT | M_CONTINUOUS | M_STEP))) {
+            core_fail(inst, ST_ERROR, "%s is a fixed parameter: it cannot be changed after initialization", v->name);
+            return 1;
+        }
+        break;
+    case VK_INPUT:
+        if (mode & (M_INSTANTIATED | M_INIT | M_EVENT | M_CONTINUOUS | M_STEP)) return 0;
+        break;
+    case VK_STATE:
+        if (inst->m->x0_exact[v->index] && (mode & (M_INSTANTIATED | M_INIT))) return 0;
+        if (mode & (M_INSTANTIATED | M_INIT)) {
+            core_fail(inst, ST_ERROR, "the start value of %s is calculated from parameters and cannot be set", v->name);
+            return 1;
+        }
+        break;
+    default:
+        core_fail(inst, ST_ERROR, "%s is a %s and cannot be set", v->name,
+                  v->kind == VK_CONSTANT ? "constant" : v->kind == VK_CALCULATED ? "calculated parameter" : "computed variable");
+        return 1;
+    }
+    core_fail(inst, ST_ERROR, "%s cannot be set in %s", v->name, mode_name(mode));
+    return 1;
+}
+
+static Status set_values(Instance *inst, const unsigned *vr, size_t n, const double *value,
+                         const int *ivalue, const char *function) {
+    size_t i;
+    int integer = ivalue != NULL;
+    if (n == 0) return ST_OK;
+    if (core_null(inst, function, vr, "vr") || core_null(inst, function, integer ? (const void *)ivalue : (const void *)value, "value"))
+        return ST_ERROR;
+    for (i = 0; i < n; i++) { /* check all before changing any */
+        const VariableInfo *v = lookup(inst, vr[i], function, integer);
+        double x = integer ? (double)ivalue[i] : value[i];
+        if (!v || refuse_set(inst, v)) return ST_ERROR;
+        if (!isfinite(x)) return core_fail(inst, ST_ERROR, "%s: value %g for %s is not finite", function, x, v->name);
+        if (check_bounds(inst, v, x) != ST_OK) return ST_ERROR;
+    }
+    for (i = 0; i < n; i++) {
+        const VariableInfo *v = &inst->m->vars[vr[i]];
+        double x = integer ? (double)ivalue[i] : value[i];
+        switch (v->kind) {
+        case VK_PARAMETER: inst->p[v->index] = x; inst->parameters_dirty = 1; break;
+        case VK_INPUT: inst->u[v->index] = x; break;
+        default: inst->x[v->index] = x; break;
+        }
+    }
+    inst->derived_valid = 0;
+    inst->k1_valid = 0;
+    return ST_OK;
+}
+
+Status core_set_real(Instance *inst, const unsigned *vr, size_t n, const double *value) {
+    return set_values(inst, vr, n, value, NULL, "SetReal");
+}
+
+Status core_set_integer(Instance *inst, const unsigned *vr, size_t n, const int *value) {
+    return set_values(inst, vr, n, NULL, value, "SetInteger");
+}
+
+Status core_no_variables(Instance *inst, const char *type, const unsigned *vr, size_t n) {
+    if (n == 0) return ST_OK;
+    if (core_null(inst, type, vr, "vr")) return ST_ERROR;
+    return core_fail(inst, ST_ERROR, "%s: the model has no variable of this type (value reference %u)", type, vr[0]);
+}
+
+/* ------------------------------------------------------------------------------------- */
+/* Model Exchange */
+
+Status core_set_time(Instance *inst, double time) {
+    if (!isfinite(time)) return core_fail(inst, ST_ERROR, "SetTime: time %g is not finite", time);
+    inst->time = time;
+    inst->derived_valid = 0;
+    return ST_OK;
+}
+
+static Status check_nx(Instance *inst, const char *function, size_t nx) {
+    if (nx != (size_t)inst->m->nx)
+        return core_fail(inst, ST_ERROR, "%s: %zu states given, the model has %d", function, nx, inst->m->nx);
+    return ST_OK;
+}
+
+Status core_set_states(Instance *inst, const double *x, size_t nx) {
+    size_t i;
+    if (check_nx(inst, "SetContinuousStates", nx) != ST_OK) return ST_ERROR;
+    if (nx && core_null(inst, "SetContinuousStates", x, "x")) return ST_ERROR;
+    for (i = 0; i < nx; i++)
+        if (!isfinite(x[i]))
+            return core_fail(inst, ST_ERROR, "SetContinuousStates: value %g of %s is not finite", x[i],
+                             inst->m->vars[inst->m->x_vr[i]].name);
+    if (nx) memcpy(inst->x, x, nx * sizeof(double));
+    inst->derived_valid = 0;
+    return ST_OK;
+}
+
+Status core_get_states(Instance *inst, double *x, size_t nx) {
+    if (check_nx(inst, "GetContinuousStates", nx) != ST_OK) return ST_ERROR;
+    if (nx && core_null(inst, "GetContinuousStates", x, "x")) return ST_ERROR;
+    if (nx) memcpy(x, inst->x, nx * sizeof(double));
+    return ST_OK;
+}
+
+Status core_get_derivatives(Instance *inst, double *dx, size_t nx) {
+    size_t i;
+    Status s;
+    if (check_nx(inst, "GetDerivatives", nx) != ST_OK) return ST_ERROR;
+    if (nx && core_null(inst, "GetDerivatives", dx, "derivatives")) return ST_ERROR;
+    if ((s = prepare_read(inst)) != ST_OK) return s;
+    for (i = 0; i < nx; i++) {
+        if (!isfinite(inst->dx[i]))
+            return core_fail(inst, ST_ERROR, "the derivative of %s is not finite at t = %.17g",
+                             inst->m->vars[inst->m->x_vr[i]].name, inst->time);
+        dx[i] = inst->dx[i];
+    }
+    return ST_OK;
+}
+
+Status core_get_nominals(Instance *inst, double *nominals, size_t nx) {
+    size_t i;
+    if (check_nx(inst, "GetNominalsOfContinuousStates", nx) != ST_OK) return ST_ERROR;
+    if (nx && core_null(inst, "GetNominalsOfContinuousStates", nominals, "nominals")) return ST_ERROR;
+    for (i = 0; i < nx; i++) nominals[i] = 1.0;
+    return ST_OK;
+}
+
+Status core_update_discrete(Instance *inst, int *next_event_defined, double *next_event_time) {
+    Status s = ensure_parameters(inst);
+    double next;
+    if (s != ST_OK) return s;
+    update_relations(inst);
+    next = next_event_after(inst, inst->time);
+    *next_event_defined = isfinite(next) ? 1 : 0;
+    *next_event_time = isfinite(next) ? next : 0.0;
+    return ST_OK;
+}
+
+Status core_completed_step(Instance *inst) {
+    return check_states(inst);
+}
+
+/* ------------------------------------------------------------------------------------- */
+/* Co-Simulation: Dormand-Prince 5(4) with error control, stopping exactly at time events */
+
+static const double C2 = 1.0 / 5, C3 = 3.0 / 10, C4 = 4.0 / 5, C5 = 8.0 / 9;
+static const double A21 = 1.0 / 5;
+static const double A31 = 3.0 / 40, A32 = 9.0 / 40;
+static const double A41 = 44.0 / 45, A42 = -56.0 / 15, A43 = 32.0 / 9;
+static const double A51 = 19372.0 / 6561, A52 = -25360.0 / 2187, A53 = 64448.0 / 6561, A54 = -212.0 / 729;
+static const double A61 = 9017.0 / 3168, A62 = -355.0 / 33, A63 = 46732.0 / 5247, A64 = 49.0 / 176,
+                    A65 = -5103.0 / 18656;
+static const double B1 = 35.0 / 384, B3 = 500.0 / 1113, B4 = 125.0 / 192, B5 = -2187.0 / 6784, B6 = 11.0 / 84;
+/* B - B_hat: the difference of the 5th- and 4th-order solutions */
+static const double E1 = 71.0 / 57600, E3 = -71.0 / 16695, E4 = 71.0 / 1920, E5 = -17253.0 / 339200,
+                    E6 = 22.0 / 525, E7 = -1.0 / 40;
+
+static double error_norm(const Instance *inst, const double *err, const double *x, const double *x_new) {
+    int i, nx = inst->m->nx;
+    double sum = 0.0, tol = inst->tolerance;
+    for (i = 0; i < nx; i++) {
+        double scale = tol + tol * fmax(fabs(x[i]), fabs(x_new[i]));
+        double e = err[i] / scale;
+        sum += e * e;
+    }
+    return nx ? sqrt(sum / nx) : 0.0;
+}
+
+static int all_finite(const double *v, int n) {
+    int i;
+    for (i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* Hairer's starting step size for an explicit method of order 5. */
+static double initial_step(Instance *inst, double t, double span) {
+    int i, nx = inst->m->nx;
+    double d0 = 0, d1 = 0, d2 = 0, h0, h1, tol = inst->tolerance;
+    double *f0 = inst->k[0], *x1 = inst->x_stage, *f1 = inst->k[1];
+    for (i = 0; i < nx; i++) {
+        double sc = tol + tol * fabs(inst->x[i]);
+        d0 += (inst->x[i] / sc) * (inst->x[i] / sc);
+        d1 += (f0[i] / sc) * (f0[i] / sc);
+    }
+    d0 = sqrt(d0 / (nx ? nx : 1));
+    d1 = sqrt(d1 / (nx ? nx : 1));
+    h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 * span : 0.01 * d0 / d1;
+    if (h0 > span) h0 = span;
+    for (i = 0; i < nx; i++) x1[i] = inst->x[i] + h0 * f0[i];
+    eval_ode(inst, t + h0, x1, f1);
+    for (i = 0; i < nx; i++) {
+        double sc = tol + tol * fabs(inst->x[i]);
+        d2 += ((f1[i] - f0[i]) / sc) * ((f1[i] - f0[i]) / sc);
+    }
+    d2 = sqrt(d2 / (nx ? nx : 1)) / h0;
+    h1 = fmax(d1, d2) <= 1e-15 ? fmax(1e-6 * span, h0 * 1e-3) : pow(0.01 / fmax(d1, d2), 0.2);
+    return fmin(fmin(100.0 * h0, h1), span);
+}
+
+static Status integrate_to(Instance *inst, double target) {
+    const int nx = inst->m->nx;
+    double t = inst->time, *x = inst->x, *xs = inst->x_stage, *xn = inst->x_new;
+    double **k = inst->k;
+    long steps = 0;
+    int i;
+    if (target <= t) return ST_OK;
+    if (nx == 0) {
+        inst->time = target;
+        inst->derived_valid = 0;
+        return ST_OK;
+    }
+    if (!inst->k1_valid) {
+        eval_ode(inst, t, x, k[0]);
+        if (!all_finite(k[0], nx))
+            return core_fail(inst, ST_ERROR, "the state derivatives are not finite at t = %.17g", t);
+        inst->k1_valid = 1;
+        inst->h = initial_step(inst, t, target - t);
+    }
+    while (t < target) {
+        double span = target - t, h = inst->h, err;
+        int last = 0;
+        if (h >= span || t + h >= target) { h = span; last = 1; }
+        if (++steps > MAX_STEPS_PER_CALL)
+            return core_fail(inst, ST_ERROR, "integration stopped at t = %.17g: more than %ld steps", t, MAX_STEPS_PER_CALL);
+        for (i = 0; i < nx; i++) xs[i] = x[i] + h * A21 * k[0][i];
+        eval_ode(inst, t + C2 * h, xs, k[1]);
+        for (i = 0; i < nx; i++) xs[i] = x[i] + h * (A31 * k[0][i] + A32 * k[1][i]);
+        eval_ode(inst, t + C3 * h, xs, k[2]);
+        for (i = 0; i < nx; i++) xs[i] = x[i] + h * (A41 * k[0][i] + A42 * k[1][i] + A43 * k[2][i]);
+        eval_ode(inst, t + C4 * h, xs, k[3]);
+        for (i = 0; i < nx; i++)
+            xs[i] = x[i] + h * (A51 * k[0][i] + A52 * k[1][i] + A53 * k[2][i] + A54 * k[3][i]);
+        eval_ode(inst, t + C5 * h, xs, k[4]);
+        for (i = 0; i < nx; i++)
+            xs[i] = x[i] + h * (A61 * k[0][i] + A62 * k[1][i] + A63 * k[2][i] + A64 * k[3][i] + A65 * k[4][i]);
+        eval_ode(inst, t + h, xs, k[5]);
+        for (i = 0; i < nx; i++)
+            xn[i] = x[i] + h * (B1 * k[0][i] + B3 * k[2][i] + B4 * k[3][i] + B5 * k[4][i] + B6 * k[5][i]);
+        eval_ode(inst, last ? target : t + h, xn, k[6]);
+        for (i = 0; i < nx; i++) /* the error estimate, kept in xs */
+            xs[i] = h * (E1 * k[0][i] + E3 * k[2][i] + E4 * k[3][i] + E5 * k[4][i] + E6 * k[5][i] + E7 * k[6][i]);
+        err = (all_finite(xn, nx) && all_finite(k[6], nx)) ? error_norm(inst, xs, x, xn) : HUGE_VAL;
+        if (err <= 1.0) {
+            double factor = err == 0.0 ? 5.0 : fmin(5.0, fmax(0.2, 0.9 * pow(err, -0.2)));
+            t = last ? target : t + h;
+            memcpy(x, xn, (size_t)nx * sizeof(double));
+            memcpy(k[0], k[6], (size_t)nx * sizeof(double)); /* first same as last */
+            inst->n_steps++;
+            /* a step cut short by the target does not shrink the next one */
+            inst->h = last ? fmax(inst->h, h * factor) : h * factor;
+        } else {
+            inst->n_rejected++;
+            inst->h = h * (isfinite(err) ? fmax(0.1, 0.9 * pow(err, -0.2)) : 0.1);
+            if (inst->h < 16.0 * DBL_EPSILON * fmax(1.0, fabs(t)))
+                return core_fail(inst, ST_ERROR, "integration failed at t = %.17g: the step size became "
+                                 "too small (tolerance %g)", t, inst->tolerance);
+        }
+    }
+    inst->time = target;
+    inst->derived_valid = 0;
+    return ST_OK;
+}
+
+Status core_do_step(Instance *inst, double current_time, double step_size) {
+    double end, slack;
+    Status s;
+    if (!isfinite(current_time) || !isfinite(step_size) || !(step_size > 0.0))
+        return core_fail(inst, ST_ERROR, "DoStep: the communication step size must be finite and positive "
+                         "(got t = %g, h = %g)", current_time, step_size);
+    slack = DRIFT_TOLERANCE * fmax(1.0, fabs(inst->time));
+    if (fabs(current_time - inst->time) > slack)
+        return core_fail(inst, ST_ERROR, "DoStep: the step starts at t = %.17g but the last one ended at "
+                         "t = %.17g", current_time, inst->time);
+    end = current_time + step_size;
+    if (inst->stop_time_defined && end > inst->stop_time + slack)
+        return core_fail(inst, ST_ERROR, "DoStep: t = %.17g is past the stop time %.17g", end, inst->stop_time);
+    if ((s = ensure_parameters(inst)) != ST_OK) return s;
+    while (inst->time < end) {
+        double event = next_event_after(inst, inst->time);
+        double target = event <= end ? event : end;
+        if ((s = integrate_to(inst, target)) != ST_OK) return s;
+        if (target == event) update_relations(inst);
+    }
+    inst->time = end;
+    return check_states(inst);
+}
+
+/* ------------------------------------------------------------------------------------- */
+/* partial derivatives: knowns are states and inputs */
+
+static double *seed_area(Instance *inst) {
+    return inst->tau + inst->m->nr + inst->m->n_parameter_checks + inst->m->n_state_checks;
+}
+
+static int classify_known(Instance *inst, unsigned vr, const char *function) {
+    const VariableInfo *v = lookup(inst, vr, function, 0);
+    if (!v) return -1;
+    if (v->kind == VK_STATE) return 0;
+    if (v->kind == VK_INPUT) return 1;
+    core_fail(inst, ST_ERROR, "%s: %s is not a known (only states and inputs)", function, v->name);
+    return -1;
+}
+
+static int classify_unknown(Instance *inst, unsigned vr, const char *function) {
+    const VariableInfo *v = lookup(inst, vr, function, 0);
+    if (!v) return -1;
+    if (v->kind == VK_DERIVATIVE || v->kind == VK_ALGEBRAIC || v->kind == VK_STATE || v->kind == VK_INPUT) return 0;
+    core_fail(inst, ST_ERROR, "%s: %s is not an unknown (derivatives, outputs and local variables)", function, v->name);
+    return -1;
+}
+
+Status core_directional_derivative(Instance *inst, const unsigned *unknowns, size_t n_unknown,
+                                   const unsigned *knowns, size_t n_known, const double *seed,
+                                   double *sensitivity) {
+    const ModelInfo *m = inst->m;
+    double *sx = seed_area(inst), *su = sx + m->nx, *ddx = su + m->nu, *dz = ddx + m->nx;
+    const double *in[7];
+    double *out[2];
+    size_t i;
+    Status s;
+    if ((n_unknown && (core_null(inst, "GetDirectionalDerivative", unknowns, "unknowns") ||
+                       core_null(inst, "GetDirectionalDerivative", sensitivity, "sensitivity"))) ||
+        (n_known && (core_null(inst, "GetDirectionalDerivative", knowns, "knowns") ||
+                     core_null(inst, "GetDirectionalDerivative", seed, "seed"))))
+        return ST_ERROR;
+    if ((s = ensure_parameters(inst)) != ST_OK) return s;
+    memset(sx, 0, sizeof(double) * (size_t)(2 * m->nx + m->nu + m->nz));
+    for (i = 0; i < n_known; i++) {
+        int kind = classify_known(inst, knowns[i], "GetDirectionalDerivative");
+        if (kind < 0) return ST_ERROR;
+        (kind == 0 ? sx : su)[m->vars[knowns[i]].index] += seed[i];
+    }
+    for (i = 0; i < n_unknown; i++)
+        if (classify_unknown(inst, unknowns[i], "GetDirectionalDerivative") < 0) return ST_ERROR;
+    in[0] = &inst->time; in[1] = inst->x; in[2] = inst->u; in[3] = inst->p; in[4] = inst->r;
+    in[5] = sx; in[6] = su;
+    out[0] = ddx; out[1] = dz;
+    call(inst, &m->jvp, in, 7, out, 2);
+    for (i = 0; i < n_unknown; i++) {
+        const VariableInfo *v = &m->vars[unknowns[i]];
+        switch (v->kind) {
+        case VK_DERIVATIVE: sensitivity[i] = ddx[v->index]; break;
+        case VK_ALGEBRAIC: sensitivity[i] = dz[v->index]; break;
+        case VK_STATE: sensitivity[i] = sx[v->index]; break;
+        default: sensitivity[i] = su[v->index]; break;
+        }
+    }
+    return ST_OK;
+}
+
+Status core_adjoint_derivative(Instance *inst, const unsigned *unknowns, size_t n_unknown,
+                               const unsigned *knowns, size_t n_known, const double *seed,
+                               double *sensitivity) {
+    const ModelInfo *m = inst->m;
+    double *bdx = seed_area(inst), *bz = bdx + m->nx, *bx = bz + m->nz, *bu = bx + m->nx;
+    double *direct_x = bu + m->nu, *direct_u = direct_x + m->nx;
+    const double *in[7];
+    double *out[2];
+    size_t i;
+    Status s;
+    if ((n_unknown && (core_null(inst, "GetAdjointDerivative", unknowns, "unknowns") ||
+                       core_null(inst, "GetAdjointDerivative", seed, "seed"))) ||
+        (n_known && (core_null(inst, "GetAdjointDerivative", knowns, "knowns") ||
+                     core_null(inst, "GetAdjointDerivative", sensitivity, "sensitivity"))))
+        return ST_ERROR;
+    if ((s = ensure_parameters(inst)) != ST_OK) return s;
+    memset(bdx, 0, sizeof(double) * (size_t)(4 * m->nx + 2 * m->nu + m->nz));
+    for (i = 0; i < n_unknown; i++) {
+        const VariableInfo *v;
+        if (classify_unknown(inst, unknowns[i], "GetAdjointDerivative") < 0) return ST_ERROR;
+        v = &m->vars[unknowns[i]];
+        switch (v->kind) {
+        case VK_DERIVATIVE: bdx[v->index] += seed[i]; break;
+        case VK_ALGEBRAIC: bz[v->index] += seed[i]; break;
+        case VK_STATE: direct_x[v->index] += seed[i]; break;
+        default: direct_u[v->index] += seed[i]; break;
+        }
+    }
+    for (i = 0; i < n_known; i++)
+        if (classify_known(inst, knowns[i], "GetAdjointDerivative") < 0) return ST_ERROR;
+    in[0] = &inst->time; in[1] = inst->x; in[2] = inst->u; in[3] = inst->p; in[4] = inst->r;
+    in[5] = bdx; in[6] = bz;
+    out[0] = bx; out[1] = bu;
+    call(inst, &m->vjp, in, 7, out, 2);
+    for (i = 0; i < n_known; i++) {
+        const VariableInfo *v = &m->vars[knowns[i]];
+        sensitivity[i] = v->kind == VK_STATE ? bx[v->index] + direct_x[v->index] : bu[v->index] + direct_u[v->index];
+    }
+    return ST_OK;
+}
+
+/* ------------------------------------------------------------------------------------- */
+/* FMU states */
+
+#define STATE_MAGIC 0x4D465354u /* "MFST" */
+
+struct FmuState {
+    uint32_t magic;
+    uint32_t version;
+    uint64_t model_hash;
+    uint64_t n_values;
+    int32_t mode, parameters_dirty, k1_valid, stop_time_defined;
+    double time, start_time, stop_time, tolerance, h;
+    double values[]; /* the data block, then the first stage of the integrator */
+};
+
+static uint64_t model_hash(const ModelInfo *m) {
+    uint64_t h = 1469598103934665603ull; /* FNV-1a of the instantiation token */
+    const char *c;
+    for (c = m->token; *c; c++) h = (h ^ (unsigned char)*c) * 1099511628211ull;
+    return h;
+}
+
+static size_t state_size(const Instance *inst) {
+    return sizeof(FmuState) + (inst->n_data + (size_t)inst->m->nx) * sizeof(double);
+}
+
+Status core_get_state(Instance *inst, FmuState **state) {
+    FmuState *st;
+    if (core_null(inst, "GetFMUState", state, "FMUState")) return ST_ERROR;
+    st = *state;
+    if (st && (st->magic != STATE_MAGIC || st->n_values != inst->n_data + (size_t)inst->m->nx))
+        return core_fail(inst, ST_ERROR, "GetFMUState: the given FMU state does not belong to this model");
+    if (!st) st = (FmuState *)malloc(state_size(inst));
+    if (!st) return core_fail(inst, ST_ERROR, "GetFMUState: out of memory");
+    st->magic = STATE_MAGIC;
+    st->version = 1;
+    st->model_hash = model_hash(inst->m);
+    st->n_values = inst->n_data + (size_t)inst->m->nx;
+    st->mode = (int32_t)inst->mode;
+    st->parameters_dirty = inst->parameters_dirty;
+    st->k1_valid = inst->k1_valid;
+    st->stop_time_defined = inst->stop_time_defined;
+    st->time = inst->time;
+    st->start_time = inst->start_time;
+    st->stop_time = inst->stop_time;
+    st->tolerance = inst->tolerance;
+    st->h = inst->h;
+    memcpy(st->values, inst->data, inst->n_data * sizeof(double));
+    memcpy(st->values + inst->n_data, inst->k[0], (size_t)inst->m->nx * sizeof(double));
+    *state = st;
+    return ST_OK;
+}
+
+static Status valid_state(Instance *inst, const FmuState *st, const char *function) {
+    if (!st) return core_fail(inst, ST_ERROR, "%s: the FMU state is NULL", function);
+    if (st->magic != STATE_MAGIC || st->version != 1 || st->model_hash != model_hash(inst->m) ||
+        st->n_values != inst->n_data + (size_t)inst->m->nx)
+        return core_fail(inst, ST_ERROR, "%s: the FMU state does not belong to this model", function);
+    return ST_OK;
+}
+
+Status core_set_state(Instance *inst, const FmuState *st) {
+    if (valid_state(inst, st, "SetFMUState") != ST_OK) return ST_ERROR;
+    inst->mode = (Mode)st->mode;
+    inst->parameters_dirty = st->parameters_dirty;
+    inst->k1_valid = st->k1_valid;
+    inst->stop_time_defined = st->stop_time_defined;
+    inst->time = st->time;
+    inst->start_time = st->start_time;
+    inst->stop_time = st->stop_time;
+    inst->tolerance = st->tolerance;
+    inst->h = st->h;
+    memcpy(inst->data, st->values, inst->n_data * sizeof(double));
+    memcpy(inst->k[0], st->values + inst->n_data, (size_t)inst->m->nx * sizeof(double));
+    inst->derived_valid = 0;
+    return ST_OK;
+}
+
+Status core_free_state(Instance *inst, FmuState **state) {
+    (void)inst;
+    if (state && *state) {
+        free(*state);
+        *state = NULL;
+    }
+    return ST_OK;
+}
+
+size_t core_serialized_size(Instance *inst, const FmuState *state) {
+    (void)state;
+    return state_size(inst);
+}
+
+Status core_serialize(Instance *inst, const FmuState *state, char *buffer, size_t size) {
+    if (valid_state(inst, state, "SerializeFMUState") != ST_OK) return ST_ERROR;
+    if (core_null(inst, "SerializeFMUState", buffer, "serializedState")) return ST_ERROR;
+    if (size < state_size(inst))
+        return core_fail(inst, ST_ERROR, "SerializeFMUState: buffer of %zu bytes, %zu needed", size, state_size(inst));
+    memcpy(buffer, state, state_size(inst));
+    return ST_OK;
+}
+
+Status core_deserialize(Instance *inst, const char *buffer, size_t size, FmuState **state) {
+    FmuState header;
+    if (core_null(inst, "DeserializeFMUState", buffer, "serializedState") ||
+        core_null(inst, "DeserializeFMUState", state, "FMUState"))
+        return ST_ERROR;
+    if (size != state_size(inst))
+        return core_fail(inst, ST_ERROR, "DeserializeFMUState: %zu bytes given, a state of this model has %zu", size,
+                         state_size(inst));
+    memcpy(&header, buffer, sizeof header);
+    if (valid_state(inst, &header, "DeserializeFMUState") != ST_OK) return ST_ERROR;
+    if (!*state) *state = (FmuState *)malloc(size);
+    if (!*state) return core_fail(inst, ST_ERROR, "DeserializeFMUState: out of memory");
+    memcpy(*state, buffer, size);
+    return ST_OK;
+}

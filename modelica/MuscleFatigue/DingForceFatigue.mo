@@ -1,0 +1,67 @@
+within MuscleFatigue;
+model DingForceFatigue "Ding et al. (2003) force-fatigue model of a muscle driven by a train of electrical pulses"
+  parameter Integer nMax = 40 "Capacity of the pulse arrays (structural: fixed when the FMU is built)";
+  parameter Integer n(min=1, max=nMax) = 8 "Number of pulses in use: the first n entries of t_pulse and eta";
+  parameter Real t_pulse[nMax](each unit="s", each min=0) = cat(1, {0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.35, 0.38}, fill(0.38, nMax - 8)) "Pulse times t_i; the first n must not decrease";
+  parameter Real eta[nMax](each unit="1", each min=0, each max=1) = fill(1, nMax) "Pulse amplitudes eta_i";
+  parameter Real tau_c(unit="s", min=0) = 0.020 "Time constant of the Ca2+ transient and of the tetanic enhancement";
+  parameter Real R0(unit="1", min=0) = 1.143 "Enhancement of CN by a closely following pulse";
+  parameter Real A_rest(unit="N/s", min=0) = 3009 "Scaling factor A of the force at rest";
+  parameter Real Km_rest(unit="1", min=0) = 0.103 "Sensitivity Km of strongly bound cross-bridges to CN at rest";
+  parameter Real tau1_rest(unit="s", min=0) = 0.050957 "Force decline time constant tau1 at rest, without strongly bound cross-bridges";
+  parameter Real tau2(unit="s", min=0) = 0.1244 "Force decline time constant with strongly bound cross-bridges";
+  parameter Real tau_fat(unit="s", min=0) = 127 "Recovery time constant of the fatigue states A, Km, tau1";
+  parameter Real alpha_A(unit="1/s2") = -0.4 "Coefficient of the force in the fatigue of A";
+  parameter Real alpha_Km(unit="1/(N.s)") = 1.9e-5 "Coefficient of the force in the fatigue of Km";
+  parameter Real alpha_tau1(unit="1/N") = 2.1e-5 "Coefficient of the force in the fatigue of tau1";
+  Real Rk[nMax](each unit="1") "Tetanic enhancement R_i of each pulse";
+  Real Epulse[nMax](each unit="1") "Decaying contribution eta_i*R_i*exp(-(t - t_i)/tau_c) of each pulse";
+  output Real Es(unit="1/s") "Stimulation signal driving CN";
+  Real beta(unit="1") "Hill factor CN/(Km + CN)";
+  output Real CN(unit="1", start=0, fixed=true) "Normalized concentration of the Ca2+-troponin complex";
+  output Real F(unit="N", start=0, fixed=true) "Force";
+  output Real A(unit="N/s", start=A_rest, fixed=true) "Scaling factor of the force (fatigue state)";
+  output Real Km(unit="1", start=Km_rest, fixed=true) "Sensitivity of strongly bound cross-bridges to CN (fatigue state)";
+  output Real tau1(unit="s", start=tau1_rest, fixed=true) "Force decline time constant without strongly bound cross-bridges (fatigue state)";
+equation
+  for i in 1:nMax - 1 loop
+    assert(i >= n or t_pulse[i + 1] >= t_pulse[i], "pulse times t_pulse[1..n] must not decrease");
+  end for;
+  Rk[1] = 1;
+  for i in 2:nMax loop
+    Rk[i] = 1 + (R0 - 1)*exp(-(t_pulse[i] - t_pulse[i - 1])/tau_c);
+  end for;
+  for i in 1:nMax loop
+    Epulse[i] = if i <= n and time >= t_pulse[i] then eta[i]*Rk[i]*exp(-(time - t_pulse[i])/tau_c) else 0;
+  end for;
+  Es = sum(Epulse)/tau_c;
+  beta = CN/(Km + CN);
+  der(CN) = Es - CN/tau_c;
+  der(F) = A*beta - F/(tau1 + tau2*beta);
+  der(A) = -(A - A_rest)/tau_fat + alpha_A*F;
+  der(Km) = -(Km - Km_rest)/tau_fat + alpha_Km*F;
+  der(tau1) = -(tau1 - tau1_rest)/tau_fat + alpha_tau1*F;
+  annotation(
+    __MuscleFatigue(tunable={"n", "t_pulse", "eta"}),
+    experiment(StartTime=0, StopTime=0.4, Tolerance=1e-10),
+    Documentation(info="<html>
+<p>J. Ding, A. S. Wexler, S. A. Binder-Macleod, <i>Mathematical models for fatigue
+minimization during functional electrical stimulation</i>, J. Electromyogr. Kinesiol. 13
+(2003) 575-588; parameters as in T. Bakir, B. Bonnard, L. Bourdin, J. Rouot, <i>Direct and
+indirect methods to optimize the muscular force response to a pulse train of electrical
+stimulation</i>, hal-02053566 (2020).</p>
+<pre>
+Es(t)    = (1/tau_c) * sum_{t_i &lt;= t} eta_i * R_i * exp(-(t - t_i)/tau_c)
+R_1 = 1,   R_i = 1 + (R0 - 1) * exp(-(t_i - t_{i-1})/tau_c)
+dCN/dt   = Es - CN/tau_c
+dF/dt    = A*beta - F/(tau1 + tau2*beta),      beta = CN/(Km + CN)
+dA/dt    = -(A - A_rest)/tau_fat + alpha_A*F
+dKm/dt   = -(Km - Km_rest)/tau_fat + alpha_Km*F
+dtau1/dt = -(tau1 - tau1_rest)/tau_fat + alpha_tau1*F
+</pre>
+<p>The force equation is Ding's original form; the seed paper prints the decay term with
+an extra factor F (a typo: its published forces follow the form above). Each pulse time is
+a time event: integrators stop exactly on it. The pulse train is tunable, so a
+co-simulation master may change the coming pulses during a run.</p>
+</html>"));
+end DingForceFatigue;
