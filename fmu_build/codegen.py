@@ -39,8 +39,8 @@ def model_functions(layout: Layout) -> list[ca.Function]:
     definitions = {
         "ode": (args, [m.dx]),
         "alg": (args, [m.z]),
-        "jvp": (args + [seed_x, seed_u], [forward[:nx], forward[nx:]]),
-        "vjp": (args + [bar_dx, bar_z], [reverse[:nx], reverse[nx:]]),
+        "jvp": (args + [seed_x, seed_u], [forward[:nx, :], forward[nx:, :]]),
+        "vjp": (args + [bar_dx, bar_z], [reverse[:nx, :], reverse[nx:, :]]),
         "events": ([m.p], [m.tau]),
         "calc": ([m.p], [m.calc]),
         "x0": ([m.p], [m.x0]),
@@ -106,6 +106,13 @@ def _string_array(name: str, values: list[str]) -> str:
     return f"static const char *const {name}[] = {{{body}}};\n"
 
 
+def _check_location(check) -> str:
+    """Where the assert is written, and which element of a for-loop assert failed."""
+    where = f"{Path(check.assertion.file).name}:{check.assertion.line}" if check.assertion.file else "assert"
+    index = check.element[check.element.rfind("["):] if check.element.endswith("]") else ""
+    return where + (f", element {index}" if index else "")
+
+
 def _model_table(layout: Layout, token: str, tolerance: float) -> str:
     m = layout.model
     rows = []
@@ -124,7 +131,7 @@ def _model_table(layout: Layout, token: str, tolerance: float) -> str:
         + _int_array("STATE_VR", [v.vr for v in layout.by_kind("state")])
         + _int_array("START_EXACT", [int(e) for e in m.x0_exact])
         + _string_array("CHECK_MESSAGES", [c.assertion.message for c in checks])
-        + _string_array("CHECK_NAMES", [c.element for c in checks])
+        + _string_array("CHECK_NAMES", [_check_location(c) for c in checks])
         + "\nconst ModelInfo MODEL_INFO = {\n"
         f"    {_c_string(layout.identifier)}, {_c_string(token)},\n"
         f"    {m.x.numel()}, {m.u.numel()}, {m.p.numel()}, {m.calc.numel()}, {m.z.numel()}, {m.r.numel()},\n"

@@ -94,7 +94,7 @@ def make_explicit(flat: FlatModel) -> ExplicitModel:
     n_dx, n_z = dx.numel(), z.numel()
     lifted, r, tau = _lift_time_relations(flat, t, ca.vertcat(x, u), p,
                                           ca.vertcat(dx, z, _col([c[2] for c in checks])))
-    dx, z = lifted[:n_dx], lifted[n_dx:n_dx + n_z]
+    dx, z = lifted[:n_dx, :], lifted[n_dx:n_dx + n_z, :]
     check_exprs = [lifted[n_dx + n_z + k] for k in range(len(checks))]
 
     varying = ca.vertcat(t, x, u, r)

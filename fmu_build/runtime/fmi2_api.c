@@ -19,6 +19,7 @@ typedef struct {
     } while (0)
 #define CHECK_TYPE(function, wanted)                                                 \
     do {                                                                             \
+        if (!c) return fmi2Error;                                              \
         if (INST->type != (wanted))                                                  \
             return (fmi2Status)core_fail(INST, ST_ERROR, "%s: the instance is not %s", function, \
                                          (wanted) == FMU_ME ? "Model Exchange" : "Co-Simulation"); \
@@ -252,8 +253,8 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 /* Model Exchange */
 
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
-    CHECK("fmi2EnterEventMode", M_EVENT | M_CONTINUOUS);
     CHECK_TYPE("fmi2EnterEventMode", FMU_ME);
+    CHECK("fmi2EnterEventMode", M_EVENT | M_CONTINUOUS);
     INST->mode = M_EVENT;
     return fmi2OK;
 }
@@ -262,8 +263,8 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
     int defined = 0;
     double next = 0.0;
     Status s;
-    CHECK("fmi2NewDiscreteStates", M_EVENT);
     CHECK_TYPE("fmi2NewDiscreteStates", FMU_ME);
+    CHECK("fmi2NewDiscreteStates", M_EVENT);
     if (core_null(INST, "fmi2NewDiscreteStates", eventInfo, "eventInfo")) return fmi2Error;
     s = core_update_discrete(INST, &defined, &next);
     eventInfo->newDiscreteStatesNeeded = fmi2False;
@@ -276,8 +277,8 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
-    CHECK("fmi2EnterContinuousTimeMode", M_EVENT);
     CHECK_TYPE("fmi2EnterContinuousTimeMode", FMU_ME);
+    CHECK("fmi2EnterContinuousTimeMode", M_EVENT);
     INST->mode = M_CONTINUOUS;
     return fmi2OK;
 }
@@ -285,8 +286,8 @@ fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    CHECK("fmi2CompletedIntegratorStep", M_CONTINUOUS);
     CHECK_TYPE("fmi2CompletedIntegratorStep", FMU_ME);
+    CHECK("fmi2CompletedIntegratorStep", M_CONTINUOUS);
     if (core_null(INST, "fmi2CompletedIntegratorStep", enterEventMode, "enterEventMode") ||
         core_null(INST, "fmi2CompletedIntegratorStep", terminateSimulation, "terminateSimulation"))
         return fmi2Error;
@@ -296,27 +297,27 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
-    CHECK("fmi2SetTime", M_EVENT | M_CONTINUOUS);
     CHECK_TYPE("fmi2SetTime", FMU_ME);
+    CHECK("fmi2SetTime", M_EVENT | M_CONTINUOUS);
     return (fmi2Status)core_set_time(INST, time);
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-    CHECK("fmi2SetContinuousStates", M_CONTINUOUS);
     CHECK_TYPE("fmi2SetContinuousStates", FMU_ME);
+    CHECK("fmi2SetContinuousStates", M_CONTINUOUS);
     return (fmi2Status)core_set_states(INST, x, nx);
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
-    CHECK("fmi2GetDerivatives", M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi2GetDerivatives", FMU_ME);
+    CHECK("fmi2GetDerivatives", M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     return (fmi2Status)core_get_derivatives(INST, derivatives, nx);
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
     (void)eventIndicators;
-    CHECK("fmi2GetEventIndicators", M_INIT | M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi2GetEventIndicators", FMU_ME);
+    CHECK("fmi2GetEventIndicators", M_INIT | M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     if (ni != 0)
         return (fmi2Status)core_fail(INST, ST_ERROR, "fmi2GetEventIndicators: %zu indicators asked, the model has "
                                      "none (it has only time events)", ni);
@@ -324,14 +325,14 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], s
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    CHECK("fmi2GetContinuousStates", M_INIT | M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi2GetContinuousStates", FMU_ME);
+    CHECK("fmi2GetContinuousStates", M_INIT | M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     return (fmi2Status)core_get_states(INST, x, nx);
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
-    CHECK("fmi2GetNominalsOfContinuousStates", M_ANY);
     CHECK_TYPE("fmi2GetNominalsOfContinuousStates", FMU_ME);
+    CHECK("fmi2GetNominalsOfContinuousStates", M_ANY);
     return (fmi2Status)core_get_nominals(INST, x_nominal, nx);
 }
 
@@ -355,27 +356,27 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    CHECK("fmi2DoStep", M_STEP);
     CHECK_TYPE("fmi2DoStep", FMU_CS);
+    CHECK("fmi2DoStep", M_STEP);
     return (fmi2Status)core_do_step(INST, currentCommunicationPoint, communicationStepSize);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    CHECK("fmi2CancelStep", M_STEP);
     CHECK_TYPE("fmi2CancelStep", FMU_CS);
+    CHECK("fmi2CancelStep", M_STEP);
     return (fmi2Status)core_fail(INST, ST_ERROR, "fmi2CancelStep: steps are never asynchronous (canRunAsynchronuously=false)");
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
     (void)value;
-    CHECK("fmi2GetStatus", M_STEP | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi2GetStatus", FMU_CS);
+    CHECK("fmi2GetStatus", M_STEP | M_TERMINATED | M_ERROR);
     return (fmi2Status)core_fail(INST, ST_DISCARD, "fmi2GetStatus: status kind %d is not provided (steps are synchronous)", (int)s);
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    CHECK("fmi2GetRealStatus", M_STEP | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi2GetRealStatus", FMU_CS);
+    CHECK("fmi2GetRealStatus", M_STEP | M_TERMINATED | M_ERROR);
     if (core_null(INST, "fmi2GetRealStatus", value, "value")) return fmi2Error;
     if (s == fmi2LastSuccessfulTime) {
         *value = INST->time;
@@ -386,14 +387,14 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
     (void)value;
-    CHECK("fmi2GetIntegerStatus", M_STEP | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi2GetIntegerStatus", FMU_CS);
+    CHECK("fmi2GetIntegerStatus", M_STEP | M_TERMINATED | M_ERROR);
     return (fmi2Status)core_fail(INST, ST_DISCARD, "fmi2GetIntegerStatus: status kind %d is not provided", (int)s);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    CHECK("fmi2GetBooleanStatus", M_STEP | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi2GetBooleanStatus", FMU_CS);
+    CHECK("fmi2GetBooleanStatus", M_STEP | M_TERMINATED | M_ERROR);
     if (core_null(INST, "fmi2GetBooleanStatus", value, "value")) return fmi2Error;
     if (s == fmi2Terminated) {
         *value = fmi2False;
@@ -404,7 +405,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     (void)value;
-    CHECK("fmi2GetStringStatus", M_STEP | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi2GetStringStatus", FMU_CS);
+    CHECK("fmi2GetStringStatus", M_STEP | M_TERMINATED | M_ERROR);
     return (fmi2Status)core_fail(INST, ST_DISCARD, "fmi2GetStringStatus: status kind %d is not provided", (int)s);
 }

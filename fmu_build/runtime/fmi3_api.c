@@ -21,6 +21,7 @@ typedef struct {
     } while (0)
 #define CHECK_TYPE(function, wanted)                                                 \
     do {                                                                             \
+        if (!instance) return fmi3Error;                                              \
         if (INST->type != (wanted))                                                  \
             return (fmi3Status)core_fail(INST, ST_ERROR, "%s: the instance is not %s", function, \
                                          (wanted) == FMU_ME ? "Model Exchange" : "Co-Simulation"); \
@@ -155,8 +156,8 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    CHECK("fmi3EnterEventMode", M_EVENT | M_CONTINUOUS);
     CHECK_TYPE("fmi3EnterEventMode", FMU_ME);
+    CHECK("fmi3EnterEventMode", M_EVENT | M_CONTINUOUS);
     INST->mode = M_EVENT;
     return fmi3OK;
 }
@@ -409,8 +410,8 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     int defined = 0;
     double next = 0.0;
     Status s;
-    CHECK("fmi3UpdateDiscreteStates", M_EVENT);
     CHECK_TYPE("fmi3UpdateDiscreteStates", FMU_ME);
+    CHECK("fmi3UpdateDiscreteStates", M_EVENT);
     if (core_null(INST, "fmi3UpdateDiscreteStates", discreteStatesNeedUpdate, "discreteStatesNeedUpdate") ||
         core_null(INST, "fmi3UpdateDiscreteStates", terminateSimulation, "terminateSimulation") ||
         core_null(INST, "fmi3UpdateDiscreteStates", nominalsOfContinuousStatesChanged, "nominalsOfContinuousStatesChanged") ||
@@ -432,8 +433,8 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 /* Model Exchange */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    CHECK("fmi3EnterContinuousTimeMode", M_EVENT);
     CHECK_TYPE("fmi3EnterContinuousTimeMode", FMU_ME);
+    CHECK("fmi3EnterContinuousTimeMode", M_EVENT);
     INST->mode = M_CONTINUOUS;
     return fmi3OK;
 }
@@ -441,8 +442,8 @@ fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    CHECK("fmi3CompletedIntegratorStep", M_CONTINUOUS);
     CHECK_TYPE("fmi3CompletedIntegratorStep", FMU_ME);
+    CHECK("fmi3CompletedIntegratorStep", M_CONTINUOUS);
     if (core_null(INST, "fmi3CompletedIntegratorStep", enterEventMode, "enterEventMode") ||
         core_null(INST, "fmi3CompletedIntegratorStep", terminateSimulation, "terminateSimulation"))
         return fmi3Error;
@@ -452,29 +453,29 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetF
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    CHECK("fmi3SetTime", M_EVENT | M_CONTINUOUS);
     CHECK_TYPE("fmi3SetTime", FMU_ME);
+    CHECK("fmi3SetTime", M_EVENT | M_CONTINUOUS);
     return (fmi3Status)core_set_time(INST, time);
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    CHECK("fmi3SetContinuousStates", M_CONTINUOUS);
     CHECK_TYPE("fmi3SetContinuousStates", FMU_ME);
+    CHECK("fmi3SetContinuousStates", M_CONTINUOUS);
     return (fmi3Status)core_set_states(INST, continuousStates, nContinuousStates);
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
-    CHECK("fmi3GetContinuousStateDerivatives", M_INIT | M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi3GetContinuousStateDerivatives", FMU_ME);
+    CHECK("fmi3GetContinuousStateDerivatives", M_INIT | M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     return (fmi3Status)core_get_derivatives(INST, derivatives, nContinuousStates);
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
     (void)eventIndicators;
-    CHECK("fmi3GetEventIndicators", M_INIT | M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi3GetEventIndicators", FMU_ME);
+    CHECK("fmi3GetEventIndicators", M_INIT | M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     if (nEventIndicators != 0)
         return (fmi3Status)core_fail(INST, ST_ERROR, "fmi3GetEventIndicators: %zu indicators asked, the model has "
                                      "none (it has only time events)", nEventIndicators);
@@ -482,14 +483,14 @@ fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndica
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
-    CHECK("fmi3GetContinuousStates", M_INIT | M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     CHECK_TYPE("fmi3GetContinuousStates", FMU_ME);
+    CHECK("fmi3GetContinuousStates", M_INIT | M_EVENT | M_CONTINUOUS | M_TERMINATED | M_ERROR);
     return (fmi3Status)core_get_states(INST, continuousStates, nContinuousStates);
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates) {
-    CHECK("fmi3GetNominalsOfContinuousStates", M_ANY);
     CHECK_TYPE("fmi3GetNominalsOfContinuousStates", FMU_ME);
+    CHECK("fmi3GetNominalsOfContinuousStates", M_ANY);
     return (fmi3Status)core_get_nominals(INST, nominals, nContinuousStates);
 }
 
@@ -526,8 +527,8 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
     Status s;
     (void)noSetFMUStatePriorToCurrentPoint;
-    CHECK("fmi3DoStep", M_STEP);
     CHECK_TYPE("fmi3DoStep", FMU_CS);
+    CHECK("fmi3DoStep", M_STEP);
     if (core_null(INST, "fmi3DoStep", eventHandlingNeeded, "eventHandlingNeeded") ||
         core_null(INST, "fmi3DoStep", terminateSimulation, "terminateSimulation") ||
         core_null(INST, "fmi3DoStep", earlyReturn, "earlyReturn") ||

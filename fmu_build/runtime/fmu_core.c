@@ -126,9 +126,9 @@ static double next_event_after(const Instance *inst, double t) {
 
 static Status check_bounds(Instance *inst, const VariableInfo *v, double value) {
     if (value < v->min)
-        return core_fail(inst, ST_ERROR, "%s = %.17g is below its minimum %.17g", v->name, value, v->min);
+        return core_fail(inst, ST_ERROR, "%s = %.16g is below its minimum %.16g", v->name, value, v->min);
     if (value > v->max)
-        return core_fail(inst, ST_ERROR, "%s = %.17g is above its maximum %.17g", v->name, value, v->max);
+        return core_fail(inst, ST_ERROR, "%s = %.16g is above its maximum %.16g", v->name, value, v->max);
     return ST_OK;
 }
 
@@ -173,7 +173,7 @@ static Status check_states(Instance *inst) {
     call(inst, &m->state_checks, in, 5, out, 1);
     for (i = 0; i < m->n_state_checks; i++)
         if (ok[i] == 0.0)
-            return core_fail(inst, ST_ERROR, "assertion failed at t = %.17g: %s (%s)", inst->time,
+            return core_fail(inst, ST_ERROR, "assertion failed at t = %.16g: %s (%s)", inst->time,
                              m->check_messages[m->n_parameter_checks + i], m->check_names[m->n_parameter_checks + i]);
     return ST_OK;
 }
@@ -544,7 +544,7 @@ Status core_get_derivatives(Instance *inst, double *dx, size_t nx) {
     if ((s = prepare_read(inst)) != ST_OK) return s;
     for (i = 0; i < nx; i++) {
         if (!isfinite(inst->dx[i]))
-            return core_fail(inst, ST_ERROR, "the derivative of %s is not finite at t = %.17g",
+            return core_fail(inst, ST_ERROR, "the derivative of %s is not finite at t = %.16g",
                              inst->m->vars[inst->m->x_vr[i]].name, inst->time);
         dx[i] = inst->dx[i];
     }
@@ -647,7 +647,7 @@ static Status integrate_to(Instance *inst, double target) {
     if (!inst->k1_valid) {
         eval_ode(inst, t, x, k[0]);
         if (!all_finite(k[0], nx))
-            return core_fail(inst, ST_ERROR, "the state derivatives are not finite at t = %.17g", t);
+            return core_fail(inst, ST_ERROR, "the state derivatives are not finite at t = %.16g", t);
         inst->k1_valid = 1;
         inst->h = initial_step(inst, t, target - t);
     }
@@ -656,7 +656,7 @@ static Status integrate_to(Instance *inst, double target) {
         int last = 0;
         if (h >= span || t + h >= target) { h = span; last = 1; }
         if (++steps > MAX_STEPS_PER_CALL)
-            return core_fail(inst, ST_ERROR, "integration stopped at t = %.17g: more than %ld steps", t, MAX_STEPS_PER_CALL);
+            return core_fail(inst, ST_ERROR, "integration stopped at t = %.16g: more than %ld steps", t, MAX_STEPS_PER_CALL);
         for (i = 0; i < nx; i++) xs[i] = x[i] + h * A21 * k[0][i];
         eval_ode(inst, t + C2 * h, xs, k[1]);
         for (i = 0; i < nx; i++) xs[i] = x[i] + h * (A31 * k[0][i] + A32 * k[1][i]);
@@ -687,7 +687,7 @@ static Status integrate_to(Instance *inst, double target) {
             inst->n_rejected++;
             inst->h = h * (isfinite(err) ? fmax(0.1, 0.9 * pow(err, -0.2)) : 0.1);
             if (inst->h < 16.0 * DBL_EPSILON * fmax(1.0, fabs(t)))
-                return core_fail(inst, ST_ERROR, "integration failed at t = %.17g: the step size became "
+                return core_fail(inst, ST_ERROR, "integration failed at t = %.16g: the step size became "
                                  "too small (tolerance %g)", t, inst->tolerance);
         }
     }
@@ -704,11 +704,11 @@ Status core_do_step(Instance *inst, double current_time, double step_size) {
                          "(got t = %g, h = %g)", current_time, step_size);
     slack = DRIFT_TOLERANCE * fmax(1.0, fabs(inst->time));
     if (fabs(current_time - inst->time) > slack)
-        return core_fail(inst, ST_ERROR, "DoStep: the step starts at t = %.17g but the last one ended at "
-                         "t = %.17g", current_time, inst->time);
+        return core_fail(inst, ST_ERROR, "DoStep: the step starts at t = %.16g but the last one ended at "
+                         "t = %.16g", current_time, inst->time);
     end = current_time + step_size;
     if (inst->stop_time_defined && end > inst->stop_time + slack)
-        return core_fail(inst, ST_ERROR, "DoStep: t = %.17g is past the stop time %.17g", end, inst->stop_time);
+        return core_fail(inst, ST_ERROR, "DoStep: t = %.16g is past the stop time %.16g", end, inst->stop_time);
     if ((s = ensure_parameters(inst)) != ST_OK) return s;
     while (inst->time < end) {
         double event = next_event_after(inst, inst->time);

@@ -1,0 +1,33 @@
+"""Shared fixtures: the FMUs are built once per test session, from the Modelica sources."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))  # the tests' own helpers
+
+MODELICA = ROOT / "modelica" / "MuscleFatigue"
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> Path:
+    from fmu_build.build import build_package
+
+    out = tmp_path_factory.mktemp("fmus")
+    build_package(MODELICA, out, force=True)
+    return out
+
+
+@pytest.fixture(scope="session")
+def fmu(fmu_dir):
+    """fmu(identifier, version) -> path of the built FMU."""
+
+    def path(identifier: str, version: int = 2) -> Path:
+        p = fmu_dir / f"fmi{version}" / f"{identifier}.fmu"
+        assert p.is_file(), f"{p} was not built"
+        return p
+
+    return path

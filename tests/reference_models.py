@@ -1,0 +1,68 @@
+"""Independent reference integrations of the two models, written from the equations of
+../shared/DESIGN.md (not from the Modelica source or the FMU), for the tests to compare with."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+RTOL = ATOL = 1e-12
+
+THREE = {"M0": 100.0, "F": 0.0206, "R": 0.0084}
+DING = {"tau_c": 0.020, "R0": 1.143, "A_rest": 3009.0, "Km_rest": 0.103, "tau1_rest": 0.050957,
+        "tau2": 0.1244, "tau_fat": 127.0, "alpha_A": -0.4, "alpha_Km": 1.9e-5, "alpha_tau1": 2.1e-5}
+BAKIR_TRAIN = [0.0, 0.05, 0.10, 0.15, 0.20, 0.30, 0.35, 0.38]
+
+
+def three_compartment(effort, t_final: float, samples: np.ndarray, M0=100.0, F=0.0206, R=0.0084):
+    """States (MA, MF, int MA, int MF, int B, int B^2) at `samples` for piecewise-constant effort.
+
+    `effort` is a list of (t_start, B) pieces; B is constant until the next piece starts."""
+    def rhs(t, y, B):
+        MA, MF = y[0], y[1]
+        return [B * (M0 - MA - MF) - F * MA + R * MF, F * MA - R * MF, MA, MF, B, B * B]
+
+    starts = [p[0] for p in effort] + [t_final]
+    y = np.zeros(6)
+    out = np.full((len(samples), 6), np.nan)
+    for (t0, B), t1 in zip(effort, starts[1:]):
+        y, out = _piece(rhs, (t0, t1), y, samples, out, B)
+    return out
+
+
+def _piece(rhs, span, y, samples, out, *args):
+    """Integrate one smooth piece, fill `out` at the samples inside it, return the end state."""
+    t0, t1 = span
+    inside = (samples >= t0) & (samples <= t1)
+    t_eval = samples[inside]
+    if not len(t_eval) or t_eval[-1] < t1:
+        t_eval = np.append(t_eval, t1)
+    sol = solve_ivp(rhs, span, y, args=args, method="DOP853", rtol=RTOL, atol=ATOL, t_eval=t_eval)
+    out[inside, : sol.y.shape[0]] = sol.y[:, : inside.sum()].T
+    return sol.y[:, -1], out
+
+
+def ding(times, amplitudes, t_final: float, samples: np.ndarray, p=DING):
+    """(CN, F, A, Km, tau1, Es) at `samples`; Es is its right limit at a pulse time."""
+    times = list(times)
+    R = [1.0] + [1.0 + (p["R0"] - 1.0) * np.exp(-(times[i] - times[i - 1]) / p["tau_c"])
+                 for i in range(1, len(times))]
+
+    def Es(t, active):
+        return sum(amplitudes[i] * R[i] * np.exp(-(t - times[i]) / p["tau_c"]) for i in range(active)) / p["tau_c"]
+
+    def rhs(t, y, active):
+        CN, F, A, Km, tau1 = y
+        beta = CN / (Km + CN)
+        return [Es(t, active) - CN / p["tau_c"],
+                A * beta - F / (tau1 + p["tau2"] * beta),
+                -(A - p["A_rest"]) / p["tau_fat"] + p["alpha_A"] * F,
+                -(Km - p["Km_rest"]) / p["tau_fat"] + p["alpha_Km"] * F,
+                -(tau1 - p["tau1_rest"]) / p["tau_fat"] + p["alpha_tau1"] * F]
+
+    y = np.array([0.0, 0.0, p["A_rest"], p["Km_rest"], p["tau1_rest"]])
+    out = np.full((len(samples), 6), np.nan)
+    edges = [0.0] + [t for t in times if 0.0 < t < t_final] + [t_final]
+    for t0, t1 in zip(edges[:-1], edges[1:]):
+        y, out = _piece(rhs, (t0, t1), y, samples, out, sum(1 for t in times if t <= t0))
+    out[:, 5] = [Es(t, sum(1 for ti in times if ti <= t)) for t in samples]
+    return out
