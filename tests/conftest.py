@@ -31,3 +31,19 @@ def fmu(fmu_dir):
         return p
 
     return path
+
+
+@pytest.fixture(scope="session")
+def thesis_run(fmu_dir, tmp_path_factory):
+    """The thesis reproduction (ten objectives and the baseline), solved and certified once."""
+    from tools.reproduce import reproduce_thesis
+
+    return reproduce_thesis(tmp_path_factory.mktemp("thesis"), fmu_dir)
+
+
+@pytest.fixture(scope="session")
+def bakir_run(fmu_dir, tmp_path_factory):
+    """The Bakir et al. reproduction (published trains and four optimized problems), once."""
+    from tools.reproduce import reproduce_bakir
+
+    return reproduce_bakir(tmp_path_factory.mktemp("bakir"), fmu_dir)

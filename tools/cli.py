@@ -1,0 +1,166 @@
+"""fatigue-opt: the command line, a thin layer over tools.api, tools.reproduce, tools.adjoint,
+tools.report and gui."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .progress import Monitor, sigint_cancels
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def _say(text: str):
+    print(text, flush=True)
+
+
+def _fmus(args) -> Path:
+    from .api import ensure_fmus
+
+    return ensure_fmus(args.fmu_dir, progress=_say)
+
+
+def cmd_build(args) -> int:
+    from fmu_build.build import build_package
+
+    from . import paths
+
+    build_package(paths.MODELICA, args.out or paths.fmu_dir(), progress=_say, force=args.force)
+    return EXIT_OK
+
+
+def cmd_solve(args) -> int:
+    from .api import solve_to
+    from .problems import load_problem
+
+    problem = load_problem(args.problem)
+    fmu_dir = _fmus(args)
+    monitor = Monitor(report=_say)
+    with sigint_cancels(monitor):
+        solution, data, path = solve_to(problem, args.out, fmu_dir, monitor)
+    _say(f"{problem.name}: {solution.status}: {solution.message}")
+    _say(f"objective J = {solution.objective:.10g}; result in {path}")
+    certificate = data.get("certificate")
+    if certificate:
+        _say(f"necessary conditions: {certificate['verdict']}")
+    if args.report:
+        from .report import write_problem_report
+
+        write_problem_report(data, args.report, result_dir=args.out)
+        _say(f"report written to {args.report}")
+    if solution.status == "cancelled":
+        return EXIT_INTERRUPTED
+    return EXIT_OK if solution.status in ("converged", "evaluated", "unbounded") else EXIT_FAILED
+
+
+def cmd_check(args) -> int:
+    from .adjoint import certify_file
+
+    try:
+        certificate = certify_file(args.result, write=not args.no_write)
+    except ValueError as exc:  # ResultError and the adjoint module's own input errors
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    from .adjoint import format_certificate
+
+    _say(format_certificate(certificate))
+    return EXIT_OK if certificate["verdict"] == "holds" else EXIT_FAILED
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import reproduce_bakir, reproduce_thesis
+
+    fmu_dir = _fmus(args)
+    monitor = Monitor(report=_say, every=2.0)
+    run = reproduce_thesis if args.which == "thesis" else reproduce_bakir
+    with sigint_cancels(monitor):
+        rep = run(args.out, fmu_dir, monitor)
+    for title, table in rep.tables.items():
+        if title != "findings":
+            _say(f"\n{title}\n{table}")
+    if rep.tables.get("findings"):
+        _say("Findings:\n" + rep.tables["findings"])
+    _say(f"\nresults in {args.out}; summary in {Path(args.out) / (rep.name + '_summary.md')}")
+    if args.report and rep.results:
+        from .report import write_reproduction_report
+
+        write_reproduction_report(rep, args.report)
+        _say(f"report written to {args.report}")
+    return EXIT_OK if rep.complete else EXIT_INTERRUPTED
+
+
+def cmd_demo(args) -> int:
+    out = Path(args.out)
+    status = EXIT_OK
+    for which in ("thesis", "bakir"):
+        ns = argparse.Namespace(which=which, out=out / which, report=out / f"{which}_report.pdf",
+                                fmu_dir=args.fmu_dir)
+        status = max(status, cmd_reproduce(ns))
+        if status == EXIT_INTERRUPTED:
+            break
+    return status
+
+
+def cmd_gui(args) -> int:
+    from gui.app import main as gui_main
+
+    return gui_main(args)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fatigue-opt", description="Optimal strategies of muscle force under fatigue.")
+    p.add_argument("--fmu-dir", type=Path, default=None, help="where the FMUs are built (default build/fmus)")
+    sub = p.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("build", help="build all FMUs from the Modelica sources into build/fmus")
+    b.add_argument("--out", type=Path, default=None)
+    b.add_argument("--force", action="store_true", help="rebuild even if nothing changed")
+    b.set_defaults(run=cmd_build)
+    s = sub.add_parser("solve", help="solve a problem file")
+    s.add_argument("problem", type=Path)
+    s.add_argument("--out", type=Path, required=True, help="directory for result.json and trajectory.csv")
+    s.add_argument("--report", type=Path, default=None, help="also write a PDF report")
+    s.set_defaults(run=cmd_solve)
+    c = sub.add_parser("check", help="check the necessary optimality conditions of a result file")
+    c.add_argument("result", type=Path)
+    c.add_argument("--no-write", action="store_true", help="do not add the certificate to the result file")
+    c.set_defaults(run=cmd_check)
+    r = sub.add_parser("reproduce", help="reproduce the tables of a seed document")
+    r.add_argument("which", choices=["thesis", "bakir"])
+    r.add_argument("--out", type=Path, required=True)
+    r.add_argument("--report", type=Path, default=None)
+    r.set_defaults(run=cmd_reproduce)
+    d = sub.add_parser("demo", help="build, reproduce both seed documents and write their reports")
+    d.add_argument("--out", type=Path, default=Path("out/demo"))
+    d.set_defaults(run=cmd_demo)
+    g = sub.add_parser("gui", help="start the desktop tool")
+    g.add_argument("problem", type=Path, nargs="?")
+    g.add_argument("--run", action="store_true", help="solve the problem at start")
+    g.add_argument("--screenshot", type=Path, default=None, help="save a picture of the window and exit")
+    g.add_argument("--result", type=Path, default=None, help="open a result file")
+    g.set_defaults(run=cmd_gui)
+    return p
+
+
+def main(argv=None) -> int:
+    from fmu_build.errors import ModelError
+
+    from .fmu_driver import FmuError
+    from .problems import ProblemError
+
+    args = parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except (ProblemError, ModelError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except FmuError as exc:
+        print(f"error: the FMU failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

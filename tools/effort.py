@@ -1,0 +1,158 @@
+"""The sustained-force problems of the thesis on the ThreeCompartment FMU: brain effort B(t),
+piecewise constant on N intervals, maximizing int (wA*MA^pA - wF*MF^pF - wB*B^2) dt."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .fmu_driver import FmuFile
+from .problems import EffortProblem
+from .progress import Monitor
+from .shooting import InputShooting
+from .solution import Solution, effort_metrics, trapezoid_metrics
+
+TRAJECTORY = ["MA", "MF", "Muc", "B", "a", "b", "c", "e"]
+UNBOUNDED_PROBE = (0.5, 1.0, 2.0, 4.0)  # 1/s: constant negative efforts tried without a lower bound
+UNBOUNDED_FACTOR = 1e3
+
+
+def terminal_weights(problem: EffortProblem) -> dict[str, float]:
+    """The objective as weights on the FMU's running integrals at t = T."""
+    w = problem.weights
+    return {"aP": w["MA"], "bP": -w["MF"], "e": -w["B2"]}
+
+
+def model_parameters(problem: EffortProblem) -> dict:
+    return {**problem.parameters, "pA": problem.exponents["MA"], "pF": problem.exponents["MF"]}
+
+
+def objective_formula(problem: EffortProblem) -> str:
+    w, p = problem.weights, problem.exponents
+    terms = []
+    for name, weight, power, sign in (("MA", w["MA"], p["MA"], 1), ("MF", w["MF"], p["MF"], -1),
+                                      ("B", w["B2"], 2.0, -1)):
+        if weight:
+            coefficient = "" if weight == 1 else f"{weight:g}*"
+            exponent = "" if power == 1 else f"^{power:g}"
+            terms.append(("- " if sign < 0 else "+ ") + f"{coefficient}{name}{exponent}")
+    text = " ".join(terms).removeprefix("+ ")
+    return f"maximize int_0^{problem.t_final:g} ({text}) dt"
+
+
+def solve_effort(problem: EffortProblem, fmu_path, monitor: Monitor | None = None,
+                 control: np.ndarray | None = None) -> Solution:
+    """Optimize B; or, with `control` (one value per interval) or problem.fixed, evaluate it."""
+    monitor = monitor or Monitor()
+    started = time.perf_counter()
+    file = FmuFile(fmu_path)
+    shooting = InputShooting(file, "B", problem.interval_edges(), terminal_weights(problem),
+                             model_parameters(problem), problem.solver.tolerance)
+    try:
+        history: list[float] = []
+        evidence = None
+        info = {"method": "evaluation", "iterations": 0}
+        if control is not None or problem.fixed is not None:
+            u = np.full(problem.intervals, problem.fixed) if control is None else np.asarray(control, float)
+            if u.shape != (problem.intervals,):
+                raise ValueError(f"the control has {u.size} values, the problem {problem.intervals} intervals")
+            value = shooting.objective(u)
+            status = "evaluated"
+            message = (f"constant effort B = {problem.fixed:g} 1/s, no optimization" if control is None
+                       else "the given control, evaluated without optimization")
+        else:
+            evidence = _probe_unbounded(shooting, problem) if problem.lower is None else None
+            if evidence and evidence["unbounded"]:
+                beta = evidence["efforts"][int(np.argmax(evidence["objectives"]))]
+                u = np.full(problem.intervals, beta)
+                value = shooting.objective(u)
+                status = "unbounded"
+                message = ("the problem is unbounded without a lower bound on B: constant efforts "
+                           + ", ".join(f"B = {b:g} 1/s give J = {j:.3g}" for b, j in
+                                       zip(evidence["efforts"], evidence["objectives"]))
+                           + " (B < 0 drives MA and MF negative); set [control] lower = 0")
+            else:
+                u, value, status, message, info = _maximize(shooting, problem, monitor, history)
+        trajectory = shooting.trajectory(u, TRAJECTORY)
+        final = dict(zip(file.states, shooting.cs.get_real(shooting.state_refs)))
+        evaluations = shooting.evaluations
+    finally:
+        shooting.close()
+        file.close()
+    traj = {"time": trajectory.time, **trajectory.values}
+    edges = problem.interval_edges()
+    metrics = effort_metrics(final["a"], final["b"], final["c"])
+    metrics["trapezoid"] = trapezoid_metrics(traj, edges, u)
+    units = {"time": "s", "MA": "%", "MF": "%", "Muc": "%", "B": "1/s", "a": "%.s", "b": "%.s", "c": "1",
+             "e": "1/s", "aP": "", "bP": ""}
+    solver = {**info, "wall_time": time.perf_counter() - started, "status": status,
+              "tolerances": {"integrator": problem.solver.tolerance, "gradient_panel_h_times_A": 0.25},
+              "fmu": str(fmu_path), "fmu_sha256": file.sha256, "fmu_evaluations": evaluations,
+              "gradient": "adjoint: Gauss collocation (order 6) on FMU directional derivatives"}
+    return Solution(problem=problem, objective=value, status=status, message=message, trajectory=traj,
+                    final_state=final, units=units, solver=solver,
+                    control={"time": edges, "value": u.tolist()}, metrics=metrics, history=history,
+                    evidence=evidence)
+
+
+def _maximize(shooting: InputShooting, problem: EffortProblem, monitor: Monitor, history: list[float]):
+    n = problem.intervals
+    lower = -np.inf if problem.lower is None else problem.lower
+    upper = np.inf if problem.upper is None else problem.upper
+    u0 = np.full(n, float(np.clip(problem.initial, lower, upper)))
+    value0, gradient0 = shooting.value_and_gradient(u0)
+    if not np.any(gradient0):
+        # a degenerate start: with exponents above 1, B = 0 is stationary (MA = 0, dMA^p/dMA = 0)
+        u0 = np.full(n, float(np.clip(problem.initial + 1.0, lower, upper)))
+        value0 = shooting.objective(u0)
+    scale = max(1.0, abs(value0))
+    best = {"value": -np.inf, "u": u0}
+
+    def negative(u):
+        value, gradient = shooting.value_and_gradient(u)
+        if value > best["value"]:
+            best.update(value=value, u=u.copy())
+        return -value / scale, -gradient / scale
+
+    def callback(intermediate_result):
+        history.append(-float(intermediate_result.fun) * scale)
+        monitor.iteration(problem.name, len(history), history[-1])
+        if monitor.cancelled:
+            raise StopIteration
+
+    bounds = [(None if problem.lower is None else lower, None if problem.upper is None else upper)] * n
+    result = minimize(negative, u0, jac=True, method="L-BFGS-B", bounds=bounds, callback=callback,
+                      options={"maxiter": problem.solver.max_iterations, "maxfun": 20 * problem.solver.max_iterations,
+                               "ftol": 1e-15, "gtol": 1e-9, "maxcor": 30})
+    u = best["u"]
+    value = shooting.objective(u)
+    if monitor.cancelled:
+        status, message = "cancelled", f"cancelled after {len(history)} iterations; the best point so far is kept"
+    elif result.status == 1:
+        status, message = "max_iterations", str(result.message)
+    elif result.success or "ABNORMAL" in str(result.message):
+        # L-BFGS-B ends in an 'abnormal' line search only when no step improves J any more
+        status, message = "converged", str(result.message)
+    else:
+        status, message = "failed", str(result.message)
+    info = {"method": "single shooting, L-BFGS-B (scipy)", "iterations": int(result.nit),
+            "function_evaluations": int(result.nfev), "optimizer_message": str(result.message),
+            "panels": int(shooting.panels.sum())}
+    return u, value, status, message, info
+
+
+def _probe_unbounded(shooting: InputShooting, problem: EffortProblem) -> dict:
+    """Without B >= 0 some objectives grow without bound; constant negative efforts show it."""
+    efforts, objectives = [], []
+    for beta in UNBOUNDED_PROBE:
+        try:
+            value = shooting.objective(np.full(problem.intervals, -beta))
+        except Exception:  # the FMU's integrator overflows: the growth left floating point
+            break
+        efforts.append(-beta)
+        objectives.append(value)
+    zero = shooting.objective(np.zeros(problem.intervals))
+    growing = len(objectives) >= 2 and all(b > a for a, b in zip(objectives, objectives[1:]))
+    unbounded = growing and objectives[-1] > zero + UNBOUNDED_FACTOR * max(1.0, abs(zero))
+    return {"unbounded": bool(unbounded), "efforts": efforts, "objectives": objectives, "objective_at_zero": zero}

@@ -1,0 +1,232 @@
+"""The optimizer's access to an FMU: fmpy's low-level FMI 2.0 classes, opened once and reused.
+
+An FmuInstance is one Co-Simulation or Model Exchange instance. Arrays passed to the FMU are
+allocated once; every failing call raises FmuError with the message the FMU logged.
+"""
+from __future__ import annotations
+
+import hashlib
+import shutil
+import tempfile
+import zipfile
+from ctypes import POINTER, byref, c_double, c_int, c_size_t, c_uint, c_void_p
+from pathlib import Path
+
+import numpy as np
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Model, FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2EventInfo, fmi2FMUstate, free)
+from fmpy.logging import addLoggerProxy
+
+
+_ONE = (c_double * 1)(1.0)
+
+
+def _raw_functions(dll):
+    """Typed ctypes handles of the library fmpy loaded (same instance pointers)."""
+    class Raw:
+        pass
+
+    raw = Raw()
+    specs = {
+        "do_step": ("fmi2DoStep", [c_void_p, c_double, c_double, c_int]),
+        "get_real": ("fmi2GetReal", [c_void_p, POINTER(c_uint), c_size_t, c_void_p]),
+        "set_real": ("fmi2SetReal", [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_double)]),
+        "set_time": ("fmi2SetTime", [c_void_p, c_double]),
+        "set_states": ("fmi2SetContinuousStates", [c_void_p, c_void_p, c_size_t]),
+        "directional_derivative": ("fmi2GetDirectionalDerivative",
+                                   [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_uint), c_size_t,
+                                    POINTER(c_double), c_void_p]),
+    }
+    for attribute, (name, argtypes) in specs.items():
+        function = getattr(dll, name)
+        function.argtypes, function.restype = argtypes, c_int
+        setattr(raw, attribute, function)
+    return raw
+
+
+class FmuError(RuntimeError):
+    """An FMU call failed; the message is the FMU's own."""
+
+
+def sha256(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+class FmuFile:
+    """An FMI 2.0 FMU unpacked once, with its variables by name."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FmuError(f"{self.path}: no such FMU (run `fatigue-opt build`)")
+        self._dir = tempfile.mkdtemp(prefix="fatigue_fmu_")
+        with zipfile.ZipFile(self.path) as archive:
+            archive.extractall(self._dir)
+        self.md = read_model_description(self._dir)
+        if not self.md.fmiVersion.startswith("2."):
+            raise FmuError(f"{self.path}: the optimizer drives FMI 2.0 FMUs, this one is FMI {self.md.fmiVersion}")
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.states = [d.variable.derivative.name for d in self.md.derivatives]
+        self.derivatives = [d.variable.name for d in self.md.derivatives]
+        self.sha256 = sha256(self.path)
+
+    def vr(self, name: str) -> int:
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            raise FmuError(f"{self.path.name} has no variable {name!r}") from None
+
+    def unit(self, name: str) -> str:
+        return self.variables[name].unit or ""
+
+    def depends_on(self, known: str) -> bool:
+        """Does any state derivative depend on `known` (ModelStructure)?"""
+        target = self.variables[known]
+        return any(target in (d.dependencies or []) for d in self.md.derivatives)
+
+    def open(self, kind: str = "CS", tolerance: float = 1e-10, stop_time: float | None = None,
+             parameters: dict | None = None, name: str = "optimizer") -> "FmuInstance":
+        return FmuInstance(self, kind, tolerance, stop_time, parameters or {}, name)
+
+    def close(self):
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+    @property
+    def directory(self) -> str:
+        return self._dir
+
+
+class FmuInstance:
+    def __init__(self, file: FmuFile, kind: str, tolerance: float, stop_time: float | None, parameters: dict,
+                 name: str):
+        self.file, self.kind = file, kind
+        self.messages: list[str] = []
+        cls = FMU2Slave if kind == "CS" else FMU2Model
+        interface = file.md.coSimulation if kind == "CS" else file.md.modelExchange
+        self.fmu = cls(guid=file.md.guid, unzipDirectory=file.directory, modelIdentifier=interface.modelIdentifier,
+                       instanceName=name)
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self._callbacks))
+        self._call(lambda: self.fmu.instantiate(callbacks=self._callbacks))
+        self.c = self.fmu.component
+        self._raw = _raw_functions(self.fmu.dll)
+        self.tolerance, self.stop_time, self.parameters = tolerance, stop_time, dict(parameters)
+        self.initialize()
+
+    def _log(self, env, instance, status, category, message):
+        if status >= 1:
+            self.messages.append(message.decode(errors="replace"))
+
+    def _call(self, call):
+        try:
+            return call()
+        except FMICallException as exc:
+            detail = self.messages[-1] if self.messages else str(exc)
+            raise FmuError(f"{self.file.path.name}: {detail}") from None
+        except Exception as exc:  # fmpy raises plain exceptions for a failed instantiation
+            detail = self.messages[-1] if self.messages else str(exc)
+            raise FmuError(f"{self.file.path.name}: {detail}") from None
+
+    def initialize(self, parameters: dict | None = None):
+        """(Re)start at t = 0 with the given parameter values."""
+        params = self.parameters if parameters is None else parameters
+        f = self.fmu
+        self._call(lambda: f.fmi2Reset(self.c))
+        self._call(lambda: f.setupExperiment(tolerance=self.tolerance, startTime=0.0, stopTime=self.stop_time))
+        reals = {k: v for k, v in params.items() if self.file.variables[k].type == "Real"} if params else {}
+        ints = {k: v for k, v in params.items() if self.file.variables[k].type == "Integer"} if params else {}
+        for name in params:
+            self.file.vr(name)
+        if reals:
+            self._call(lambda: f.setReal([self.file.vr(k) for k in reals], [float(v) for v in reals.values()]))
+        if ints:
+            self._call(lambda: f.setInteger([self.file.vr(k) for k in ints], [int(v) for v in ints.values()]))
+        self._call(f.enterInitializationMode)
+        self._call(f.exitInitializationMode)
+        if self.kind == "ME":
+            info = fmi2EventInfo()
+            self._call(lambda: f.fmi2NewDiscreteStates(self.c, byref(info)))
+            self._call(f.enterContinuousTimeMode)
+
+    # fast paths: the hot loops call the library directly, with arrays allocated once ----
+
+    def _check(self, status: int, function: str):
+        if status > 1:
+            detail = self.messages[-1] if self.messages else f"{function} returned status {status}"
+            raise FmuError(f"{self.file.path.name}: {detail}")
+
+    def refs(self, names: list[str]):
+        """A value-reference array for repeated get/set calls."""
+        return (c_uint * len(names))(*[self.file.vr(n) for n in names])
+
+    def set_real(self, refs, values):
+        buffer = (c_double * len(refs))(*values)
+        self._check(self._raw.set_real(self.c, refs, len(refs), buffer), "fmi2SetReal")
+
+    def get_real(self, refs, out: np.ndarray | None = None) -> np.ndarray:
+        out = np.empty(len(refs)) if out is None else out
+        self._check(self._raw.get_real(self.c, refs, len(refs), out.ctypes.data), "fmi2GetReal")
+        return out
+
+    def step(self, t: float, h: float):
+        self._check(self._raw.do_step(self.c, t, h, 1), "fmi2DoStep")
+
+    def get(self, *names: str) -> np.ndarray:
+        return self.get_real(self.refs(list(names)))
+
+    def get_state(self):
+        state = fmi2FMUstate()
+        self._call(lambda: self.fmu.fmi2GetFMUstate(self.c, byref(state)))
+        return state
+
+    def set_state(self, state):
+        self._call(lambda: self.fmu.fmi2SetFMUstate(self.c, state))
+
+    def free_state(self, state):
+        self._call(lambda: self.fmu.fmi2FreeFMUstate(self.c, byref(state)))
+
+    # Model Exchange --------------------------------------------------------------------------
+
+    def set_time(self, t: float):
+        self._check(self._raw.set_time(self.c, t), "fmi2SetTime")
+
+    def set_states(self, x: np.ndarray):
+        x = np.ascontiguousarray(x, dtype=float)
+        self._check(self._raw.set_states(self.c, x.ctypes.data, len(x)), "fmi2SetContinuousStates")
+
+    def jacobian_columns(self, times: np.ndarray, states: np.ndarray, inputs: np.ndarray, input_refs,
+                         unknowns, knowns: list) -> np.ndarray:
+        """d(unknowns)/d(known) at each point (t, x, u), one column per known value reference.
+
+        Returns an array (points, unknowns, knowns). One directional derivative per column."""
+        raw, c = self._raw, self.c
+        n, n_unknown, n_input = len(times), len(unknowns), len(input_refs)
+        states = np.ascontiguousarray(states, dtype=float)
+        inputs = np.ascontiguousarray(inputs, dtype=float).reshape(n, n_input)
+        out = np.empty((n, len(knowns), n_unknown))
+        x_address, u_address, out_address = states.ctypes.data, inputs.ctypes.data, out.ctypes.data
+        nx, row, col = states.shape[1], 8 * states.shape[1], 8 * n_unknown
+        u_buffer = (c_double * n_input)()
+        for i in range(n):
+            status = raw.set_time(c, times[i]) | raw.set_states(c, x_address + i * row, nx)
+            for j in range(n_input):
+                u_buffer[j] = inputs[i, j]
+            status |= raw.set_real(c, input_refs, n_input, u_buffer)
+            for j, known in enumerate(knowns):
+                status |= raw.directional_derivative(c, unknowns, n_unknown, known, 1, _ONE,
+                                                     out_address + (i * len(knowns) + j) * col)
+            if status > 1:  # statuses are 0..4: any bit above OK or Warning means failure
+                self._check(3, "Jacobian")
+        del u_address
+        return np.swapaxes(out, 1, 2)
+
+    def close(self):
+        try:
+            self.fmu.fmi2FreeInstance(self.c)
+        finally:
+            self.fmu.freeLibrary()

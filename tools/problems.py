@@ -1,0 +1,394 @@
+"""Problem files (TOML): typed problems, validated at the boundary.
+
+Two kinds of problem, one per model:
+- EffortProblem on ThreeCompartment: brain effort B(t), piecewise constant on N intervals,
+  maximize int (wA*MA^pA - wF*MF^pF - wB*B^2) dt, or simulate a constant effort.
+- PulseProblem on DingForceFatigue: a train of n pulses (times and/or amplitudes as
+  controls), maximize a weighted sum of the states at the end of the train, F(T) by default.
+
+Every mistake in a file gives one ProblemError naming the file, the key and what was expected.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+EFFORT_MODEL = "ThreeCompartment"
+PULSE_MODEL = "DingForceFatigue"
+MODELS = (EFFORT_MODEL, PULSE_MODEL)
+EFFORT_WEIGHTS = ("MA", "MF", "B2")
+EFFORT_EXPONENTS = ("MA", "MF")
+PULSE_STATES = ("F", "CN", "A", "Km", "tau1")
+PULSE_CONTROLS = ("times", "amplitudes")
+
+
+class ProblemError(ValueError):
+    """A problem file or problem definition that cannot be solved as written."""
+
+    def __init__(self, source: str, key: str, message: str):
+        self.source, self.key = source, key
+        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    tolerance: float = 1e-10  # relative tolerance of the FMU's integrator
+    max_iterations: int = 1000
+    starts: int = 6  # multi-start count (pulse problems)
+    seed: int = 0  # of the random starts: the same input gives the same output
+
+
+@dataclass(frozen=True)
+class EffortProblem:
+    name: str
+    title: str = ""
+    t_final: float = 30.0  # s
+    intervals: int = 300
+    lower: float | None = 0.0  # 1/s; None: no bound (the thesis' setting)
+    upper: float | None = None
+    weights: dict = field(default_factory=lambda: {"MA": 1.0, "MF": 0.0, "B2": 1.0})
+    exponents: dict = field(default_factory=lambda: {"MA": 1.0, "MF": 1.0})
+    fixed: float | None = None  # 1/s: simulate this constant effort instead of optimizing
+    initial: float = 0.0  # 1/s, the optimizer's starting guess
+    parameters: dict = field(default_factory=dict)  # model parameter overrides
+    published: str | None = None  # row of the thesis' tables to compare with
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    source: str = "<problem>"
+    model: str = EFFORT_MODEL
+
+    @property
+    def kind(self) -> str:
+        return "effort"
+
+    @property
+    def optimizes(self) -> bool:
+        return self.fixed is None
+
+    def interval_edges(self) -> list[float]:
+        return [self.t_final * k / self.intervals for k in range(self.intervals + 1)]
+
+
+@dataclass(frozen=True)
+class PulseProblem:
+    name: str
+    title: str = ""
+    t_final: float = 0.4  # s
+    count: int = 8
+    min_interval: float = 0.010  # s, also between the last pulse and the end of the train
+    optimize: tuple = ("times",)
+    times: tuple | None = None  # s: the starting (or fixed) train; None: evenly spread
+    amplitudes: tuple | None = None  # starting (or fixed) amplitudes; None: all 1
+    weights: dict = field(default_factory=lambda: {"F": 1.0})  # maximize sum(w * state(T))
+    parameters: dict = field(default_factory=dict)
+    published: str | None = None
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    source: str = "<problem>"
+    model: str = PULSE_MODEL
+
+    @property
+    def kind(self) -> str:
+        return "pulses"
+
+    @property
+    def optimizes(self) -> bool:
+        return bool(self.optimize)
+
+    def start_times(self) -> list[float]:
+        if self.times is not None:
+            return list(self.times)
+        return [self.t_final * i / self.count for i in range(self.count)]
+
+    def start_amplitudes(self) -> list[float]:
+        return list(self.amplitudes) if self.amplitudes is not None else [1.0] * self.count
+
+
+Problem = EffortProblem | PulseProblem
+
+
+# ----------------------------------------------------------------------------------------
+# reading
+
+
+class _Reader:
+    """Typed access to one table of a TOML document, recording the keys it used."""
+
+    def __init__(self, source: str, data: dict, path: str):
+        self.source, self.data, self.path = source, data, path
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"[{self.path}] {name}" if self.path else name
+
+    def fail(self, name: str, message: str):
+        raise ProblemError(self.source, self.key(name), message)
+
+    def get(self, name: str, kind: str, default: Any = None, required: bool = False):
+        self.used.add(name)
+        if name not in self.data:
+            if required:
+                self.fail(name, f"missing; expected {kind}")
+            return default
+        value = self.data[name]
+        checks = {
+            "number": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+            "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+            "string": lambda v: isinstance(v, str),
+            "list of strings": lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v),
+            "list of numbers": lambda v: isinstance(v, list) and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in v),
+            "table": lambda v: isinstance(v, dict),
+        }
+        if not checks[kind](value):
+            self.fail(name, f"expected {kind}, got {value!r}")
+        if kind == "number":
+            value = float(value)
+            if not math.isfinite(value):
+                self.fail(name, f"expected a finite number, got {value!r}")
+        if kind == "list of numbers":
+            value = [float(x) for x in value]
+            if not all(math.isfinite(x) for x in value):
+                self.fail(name, f"expected finite numbers, got {value!r}")
+        return value
+
+    def table(self, name: str) -> "_Reader":
+        data = self.get(name, "table", default={})
+        return _Reader(self.source, data, f"{self.path}.{name}" if self.path else name)
+
+    def weights(self, name: str, allowed: tuple, default: dict) -> dict:
+        table = self.table(name)
+        for key in table.data:
+            if key not in allowed:
+                table.fail(key, f"unknown name; expected one of {', '.join(allowed)}")
+            table.get(key, "number")
+        return {**default, **{k: float(v) for k, v in table.data.items()}} if table.data else dict(default)
+
+    def finish(self):
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            allowed = ", ".join(sorted(self.used)) or "none"
+            self.fail(unknown[0], f"unknown key (allowed here: {allowed})")
+
+
+def load_problem(path: str | Path) -> Problem:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ProblemError(str(path), "", f"cannot read the file: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemError(str(path), "", f"invalid TOML: {exc}") from None
+    return problem_from_dict(data, str(path), default_name=path.stem)
+
+
+def problem_from_dict(data: dict, source: str = "<problem>", default_name: str = "problem") -> Problem:
+    root = _Reader(source, data, "")
+    meta = root.table("meta")
+    name = meta.get("name", "string", default_name)
+    title = meta.get("title", "string", "")
+    published = meta.get("published", "string", None)
+    meta.finish()
+    model = root.table("model")
+    model_name = model.get("name", "string", required=True)
+    if model_name not in MODELS:
+        model.fail("name", f"expected one of {', '.join(MODELS)}, got {model_name!r}")
+    parameters = model.table("parameters")
+    params = {k: parameters.get(k, "number") for k in list(parameters.data)}
+    parameters.finish()
+    model.finish()
+    horizon = root.table("horizon")
+    solver_table = root.table("solver")
+    solver = SolverOptions(
+        tolerance=solver_table.get("tolerance", "number", SolverOptions.tolerance),
+        max_iterations=solver_table.get("max_iterations", "integer", SolverOptions.max_iterations),
+        starts=solver_table.get("starts", "integer", SolverOptions.starts),
+        seed=solver_table.get("seed", "integer", SolverOptions.seed))
+    solver_table.finish()
+    if not 0.0 < solver.tolerance < 1e-2:
+        solver_table.fail("tolerance", f"expected a number in (0, 0.01), got {solver.tolerance!r}")
+    if solver.max_iterations < 1 or solver.starts < 1:
+        solver_table.fail("max_iterations" if solver.max_iterations < 1 else "starts", "expected at least 1")
+    common = dict(name=name, title=title, published=published, parameters=params, solver=solver, source=source)
+    if model_name == EFFORT_MODEL:
+        problem = _effort(root, horizon, common)
+    else:
+        problem = _pulses(root, horizon, common)
+    horizon.finish()
+    root.finish()
+    return problem
+
+
+def _effort(root: _Reader, horizon: _Reader, common: dict) -> EffortProblem:
+    t_final = horizon.get("t_final", "number", 30.0)
+    control = root.table("control")
+    intervals = control.get("intervals", "integer", 300)
+    lower = control.get("lower", "number", None)  # omitted: no bound
+    upper = control.get("upper", "number", None)
+    fixed = control.get("fixed", "number", None)
+    initial = control.get("initial", "number", 0.0)
+    control.finish()
+    objective = root.table("objective")
+    weights = objective.weights("weights", EFFORT_WEIGHTS, {"MA": 0.0, "MF": 0.0, "B2": 0.0})
+    exponents = objective.weights("exponents", EFFORT_EXPONENTS, {"MA": 1.0, "MF": 1.0})
+    objective.finish()
+    for table in ("pulses", "objective_pulses"):
+        if table in root.data:
+            root.fail(table, f"is for {PULSE_MODEL}; this problem is on {EFFORT_MODEL}")
+    if not t_final > 0:
+        horizon.fail("t_final", f"expected a positive horizon in s, got {t_final!r}")
+    if intervals < 1:
+        control.fail("intervals", f"expected a positive number of intervals, got {intervals!r}")
+    if lower is not None and upper is not None and upper < lower:
+        control.fail("upper", f"expected upper >= lower ({lower!r}), got {upper!r}")
+    if fixed is not None and ((lower is not None and fixed < lower) or (upper is not None and fixed > upper)):
+        control.fail("fixed", f"expected a value within the bounds [{lower}, {upper}], got {fixed!r}")
+    for key, value in exponents.items():
+        if value <= 0:
+            objective.table("exponents").fail(key, f"expected a positive exponent, got {value!r}")
+    problem = EffortProblem(t_final=t_final, intervals=intervals, lower=lower, upper=upper, weights=weights,
+                            exponents=exponents, fixed=fixed, initial=initial, **common)
+    if not any(weights.values()) and fixed is None:
+        objective.fail("weights", "all weights are zero: there is nothing to optimize")
+    return problem
+
+
+def _pulses(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
+    t_final = horizon.get("t_final", "number", 0.4)
+    pulses = root.table("pulses")
+    count = pulses.get("count", "integer", 8)
+    min_interval = pulses.get("min_interval", "number", 0.010)
+    optimize = pulses.get("optimize", "list of strings", ["times"])
+    times = pulses.get("times", "list of numbers", None)
+    amplitudes = pulses.get("amplitudes", "list of numbers", None)
+    pulses.finish()
+    objective = root.table("objective_pulses")
+    maximize = objective.get("maximize", "string", "F_final")
+    weights = objective.weights("weights", PULSE_STATES, {})
+    objective.finish()
+    for table in ("control", "objective"):
+        if table in root.data:
+            root.fail(table, f"is for {EFFORT_MODEL}; this problem is on {PULSE_MODEL}")
+    if maximize not in ("F_final", "weighted"):
+        objective.fail("maximize", f"expected \"F_final\" or \"weighted\", got {maximize!r}")
+    if maximize == "F_final":
+        if weights:
+            objective.fail("weights", "only with maximize = \"weighted\"")
+        weights = {"F": 1.0}
+    elif not weights:
+        objective.fail("weights", "missing; maximize = \"weighted\" needs weights on F, CN, A, Km, tau1")
+    if not t_final > 0:
+        horizon.fail("t_final", f"expected a positive horizon in s, got {t_final!r}")
+    if count < 1:
+        pulses.fail("count", f"expected at least one pulse, got {count!r}")
+    if not min_interval > 0:
+        pulses.fail("min_interval", f"expected a positive minimum interpulse in s, got {min_interval!r}")
+    for item in optimize:
+        if item not in PULSE_CONTROLS:
+            pulses.fail("optimize", f"expected a list of \"times\" and/or \"amplitudes\", got {item!r}")
+    if count * min_interval > t_final + 1e-12:
+        pulses.fail("count", f"infeasible: {count} pulses at least {min_interval} s apart (also before the end) "
+                             f"need {count * min_interval:.6g} s > t_final = {t_final} s")
+    if times is not None:
+        if len(times) != count:
+            pulses.fail("times", f"expected {count} times (count), got {len(times)}")
+        if times[0] != 0.0:
+            pulses.fail("times", f"the first pulse is at t = 0, got {times[0]!r}")
+        gaps = [b - a for a, b in zip(times, times[1:] + [t_final])]
+        if min(gaps) < min_interval - 1e-12:
+            k = gaps.index(min(gaps))
+            pulses.fail("times", f"pulses {k + 1} and {k + 2 if k + 1 < count else 'the end'} are {min(gaps):.6g} s "
+                                 f"apart, less than min_interval = {min_interval} s")
+    if amplitudes is not None:
+        if len(amplitudes) != count:
+            pulses.fail("amplitudes", f"expected {count} amplitudes (count), got {len(amplitudes)}")
+        if min(amplitudes) < 0 or max(amplitudes) > 1:
+            pulses.fail("amplitudes", f"expected amplitudes in [0, 1], got {amplitudes!r}")
+    return PulseProblem(t_final=t_final, count=count, min_interval=min_interval, optimize=tuple(optimize),
+                        times=tuple(times) if times is not None else None,
+                        amplitudes=tuple(amplitudes) if amplitudes is not None else None,
+                        weights=weights, **common)
+
+
+# ----------------------------------------------------------------------------------------
+# writing
+
+
+def problem_to_dict(problem: Problem) -> dict:
+    """The problem as the TOML document that load_problem reads back to an equal problem."""
+    doc: dict[str, Any] = {"meta": {"name": problem.name}}
+    if problem.title:
+        doc["meta"]["title"] = problem.title
+    if problem.published:
+        doc["meta"]["published"] = problem.published
+    doc["model"] = {"name": problem.model}
+    if problem.parameters:
+        doc["model"]["parameters"] = dict(problem.parameters)
+    doc["horizon"] = {"t_final": problem.t_final}
+    if isinstance(problem, EffortProblem):
+        control = {"intervals": problem.intervals}
+        for key in ("lower", "upper", "fixed"):
+            if getattr(problem, key) is not None:
+                control[key] = getattr(problem, key)
+        control["initial"] = problem.initial
+        doc["control"] = control
+        doc["objective"] = {"weights": dict(problem.weights), "exponents": dict(problem.exponents)}
+    else:
+        pulses: dict[str, Any] = {"count": problem.count, "min_interval": problem.min_interval,
+                                  "optimize": list(problem.optimize)}
+        if problem.times is not None:
+            pulses["times"] = list(problem.times)
+        if problem.amplitudes is not None:
+            pulses["amplitudes"] = list(problem.amplitudes)
+        doc["pulses"] = pulses
+        doc["objective_pulses"] = ({"maximize": "F_final"} if problem.weights == {"F": 1.0}
+                                   else {"maximize": "weighted", "weights": dict(problem.weights)})
+    defaults = SolverOptions()
+    solver = {k: v for k, v in asdict(problem.solver).items() if getattr(defaults, k) != v}
+    if solver:
+        doc["solver"] = solver
+    return doc
+
+
+def dumps_toml(doc: dict) -> str:
+    """TOML for the documents of problem_to_dict (tables of scalars, lists and inline tables)."""
+    lines: list[str] = []
+
+    def value(v) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(v)
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
+        raise TypeError(v)
+
+    def table(name: str, content: dict):
+        scalars = {k: v for k, v in content.items() if not (isinstance(v, dict) and k == "parameters")}
+        lines.append(f"[{name}]")
+        lines.extend(f"{k} = {value(v)}" for k, v in scalars.items())
+        lines.append("")
+        if "parameters" in content and isinstance(content["parameters"], dict):
+            table(f"{name}.parameters", content["parameters"])
+
+    for name, content in doc.items():
+        table(name, content)
+    return "\n".join(lines)
+
+
+def save_problem(problem: Problem, path: str | Path):
+    path = Path(path)
+    partial = path.with_suffix(path.suffix + ".partial")
+    partial.write_text(dumps_toml(problem_to_dict(problem)), encoding="utf-8")
+    partial.replace(path)
+
+
+def with_changes(problem: Problem, **changes) -> Problem:
+    return replace(problem, **changes)

@@ -1,0 +1,246 @@
+"""The pulse-train problems of Bakir et al. on the DingForceFatigue FMU: pulse times and/or
+amplitudes as controls, maximizing a weighted sum of the states at the end of the train.
+
+Gradients are central finite differences that reuse FMU states: the nominal run saves the
+FMU state just before each pulse; a perturbed pulse only changes what follows it, so each
+difference restores that state, changes the (tunable) pulse parameter and runs to the end.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .fmu_driver import FmuFile
+from .problems import PulseProblem
+from .progress import Monitor
+from .solution import Solution
+
+TRAJECTORY = ["F", "CN", "A", "Km", "tau1", "Es"]
+UNITS = {"time": "s", "F": "N", "CN": "1", "A": "N/s", "Km": "1", "tau1": "s", "Es": "1/s"}
+TIME_STEP = 1e-6  # s, finite-difference step of a pulse time
+AMPLITUDE_STEP = 1e-6  # finite-difference step of an amplitude
+
+
+class PulseShooting:
+    """Objective w . x(T) of a pulse train, and its gradient by checkpointed differences."""
+
+    def __init__(self, fmu: FmuFile, problem: PulseProblem):
+        self.file, self.problem = fmu, problem
+        self.n = problem.count
+        self.states = fmu.states
+        self.weights = np.array([problem.weights.get(s, 0.0) for s in self.states])
+        base = {**problem.parameters, "n": self.n}
+        # at the default tolerance 1e-10 the differences agree with those at 1e-13 to 1e-7
+        self.cs = fmu.open("CS", problem.solver.tolerance, problem.t_final, base, name="pulses")
+        self.base = base
+        self.state_refs = self.cs.refs(self.states)
+        self.time_refs = [self.cs.refs([f"t_pulse[{i + 1}]"]) for i in range(self.n)]
+        self.amplitude_refs = [self.cs.refs([f"eta[{i + 1}]"]) for i in range(self.n)]
+        self.evaluations = 0
+
+    def _train(self, times, amplitudes) -> dict:
+        return {**self.base, **{f"t_pulse[{i + 1}]": float(t) for i, t in enumerate(times)},
+                **{f"eta[{i + 1}]": float(a) for i, a in enumerate(amplitudes)}}
+
+    def final_state(self, times, amplitudes) -> np.ndarray:
+        self.cs.initialize(self._train(times, amplitudes))
+        self.cs.step(0.0, self.problem.t_final)
+        self.evaluations += 1
+        return self.cs.get_real(self.state_refs).copy()
+
+    def objective(self, times, amplitudes) -> float:
+        return float(self.weights @ self.final_state(times, amplitudes))
+
+    def value_and_gradients(self, times, amplitudes, want_times: bool, want_amplitudes: bool):
+        """J and dJ/dt_i (i = 2..n), dJ/deta_i (i = 1..n) where asked for."""
+        cs, T = self.cs, self.problem.t_final
+        times, amplitudes = np.asarray(times, float), np.asarray(amplitudes, float)
+        cs.initialize(self._train(times, amplitudes))
+        checkpoints, t = [], 0.0
+        for i in range(self.n):
+            # just before pulse i (and before t_i - h): nothing earlier depends on it
+            at = max(0.0, times[i] - 2 * TIME_STEP) if i else 0.0
+            if at > t:
+                cs.step(t, at - t)
+                t = at
+            checkpoints.append((t, cs.get_state()))
+        cs.step(t, T - t)
+        value = float(self.weights @ cs.get_real(self.state_refs))
+        self.evaluations += 1
+
+        def perturbed(i, refs, new):
+            start, state = checkpoints[i]
+            cs.set_state(state)
+            cs.set_real(refs, [new])
+            cs.step(start, T - start)
+            self.evaluations += 1
+            return float(self.weights @ cs.get_real(self.state_refs))
+
+        def derivative(i, refs, x, step, low, high):
+            if x - step >= low and x + step <= high:
+                return (perturbed(i, refs, x + step) - perturbed(i, refs, x - step)) / (2 * step)
+            sign = 1.0 if x + 2 * step <= high else -1.0  # one-sided, second order, at a bound
+            f1, f2 = perturbed(i, refs, x + sign * step), perturbed(i, refs, x + 2 * sign * step)
+            return sign * (-3 * value + 4 * f1 - f2) / (2 * step)
+
+        d_times = np.array([derivative(i, self.time_refs[i], times[i], TIME_STEP, 0.0, T)
+                            for i in range(1, self.n)]) if want_times else None
+        d_amplitudes = np.array([derivative(i, self.amplitude_refs[i], amplitudes[i], AMPLITUDE_STEP, 0.0, 1.0)
+                                 for i in range(self.n)]) if want_amplitudes else None
+        for _, state in checkpoints:
+            cs.free_state(state)
+        return value, d_times, d_amplitudes
+
+    def trajectory(self, times, amplitudes, samples: int = 2001) -> dict[str, np.ndarray]:
+        """Outputs on a fine grid, with both sides of every pulse (Es jumps there)."""
+        cs, T = self.cs, self.problem.t_final
+        cs.initialize(self._train(times, amplitudes))
+        refs = cs.refs(TRAJECTORY)
+        grid = np.union1d(np.linspace(0.0, T, samples), [t for t in times if 0 < t < T])
+        rows, out_t, t = [cs.get_real(refs).copy()], [0.0], 0.0
+        for target in grid[1:]:
+            if target in times:  # the left limit just before the pulse, then the pulse
+                before = np.nextafter(target, -np.inf)
+                cs.step(t, before - t)
+                t = before
+                rows.append(cs.get_real(refs).copy())
+                out_t.append(target)
+            cs.step(t, target - t)
+            t = target
+            rows.append(cs.get_real(refs).copy())
+            out_t.append(target)
+        values = np.array(rows)
+        return {"time": np.array(out_t), **{n: values[:, i] for i, n in enumerate(TRAJECTORY)}}
+
+    def close(self):
+        self.cs.close()
+
+
+def feasible_starts(problem: PulseProblem) -> list[np.ndarray]:
+    """The problem's own train, then random trains with all gaps >= min_interval (seeded)."""
+    n, T, gap = problem.count, problem.t_final, problem.min_interval
+    starts = [np.array(problem.start_times())]
+    rng = np.random.default_rng(problem.solver.seed)
+    slack = T - n * gap
+    while len(starts) < problem.solver.starts:
+        shares = rng.dirichlet(np.ones(n))  # n gaps: n-1 between pulses, one before the end
+        gaps = gap + slack * shares * (1 - 1e-9)
+        starts.append(np.concatenate([[0.0], np.cumsum(gaps[:-1])]))
+    return starts
+
+
+def solve_pulses(problem: PulseProblem, fmu_path, monitor: Monitor | None = None,
+                 train: tuple | None = None) -> Solution:
+    """Optimize the train; or, with `train` = (times, amplitudes), evaluate that train."""
+    monitor = monitor or Monitor()
+    started = time.perf_counter()
+    file = FmuFile(fmu_path)
+    shooting = PulseShooting(file, problem)
+    history: list[float] = []
+    try:
+        if train is not None or not problem.optimizes:
+            times, amps = (problem.start_times(), problem.start_amplitudes()) if train is None else train
+            times, amps = np.asarray(times, float), np.asarray(amps, float)
+            if times.shape != (problem.count,) or amps.shape != (problem.count,):
+                raise ValueError(f"the train has {times.size} times and {amps.size} amplitudes, the problem "
+                                 f"{problem.count} pulses")
+            value = shooting.objective(times, amps)
+            status, message, info = "evaluated", "pulse train simulated, no optimization", {"method": "evaluation"}
+        else:
+            times, amps, value, status, message, info = _multistart(shooting, problem, monitor, history)
+        trajectory = shooting.trajectory(times, amps)
+        final = dict(zip(file.states, shooting.final_state(times, amps)))
+        evaluations = shooting.evaluations
+    finally:
+        shooting.close()
+        file.close()
+    solver = {**info, "wall_time": time.perf_counter() - started, "status": status,
+              "tolerances": {"integrator": problem.solver.tolerance,
+                             "difference_step_time": TIME_STEP, "difference_step_amplitude": AMPLITUDE_STEP},
+              "fmu": str(fmu_path), "fmu_sha256": file.sha256, "fmu_evaluations": evaluations,
+              "gradient": "central differences restoring the FMU state saved before each pulse"}
+    return Solution(problem=problem, objective=value, status=status, message=message, trajectory=trajectory,
+                    final_state=final, units=dict(UNITS), solver=solver,
+                    pulses={"times": times.tolist(), "amplitudes": amps.tolist()}, history=history)
+
+
+def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor, history: list[float]):
+    n, T = problem.count, problem.t_final
+    opt_t, opt_a = "times" in problem.optimize, "amplitudes" in problem.optimize
+    amps0 = np.array(problem.start_amplitudes())
+    starts = feasible_starts(problem) if opt_t else [np.array(problem.start_times())]
+    runs = []
+    iteration = 0
+    for index, times0 in enumerate(starts):
+        if monitor.cancelled:
+            break
+        scale = max(1.0, abs(shooting.objective(times0, amps0)))
+
+        def unpack(z, times0=times0):
+            times = np.concatenate([[0.0], z[: n - 1] * T]) if opt_t else times0
+            amps = z[n - 1 if opt_t else 0:] if opt_a else amps0
+            return times, amps
+
+        last = {}
+
+        def negative(z):  # line searches need values only: one run each
+            last["z"], last["value"] = z.copy(), shooting.objective(*unpack(z))
+            return -last["value"] / scale
+
+        def negative_gradient(z):
+            times, amps = unpack(z)
+            _, d_t, d_a = shooting.value_and_gradients(times, amps, opt_t, opt_a)
+            return -np.array((list(d_t * T) if opt_t else []) + (list(d_a) if opt_a else [])) / scale
+
+        def callback(z):
+            nonlocal iteration
+            iteration += 1
+            same = "z" in last and np.array_equal(last["z"], z)
+            history.append(last["value"] if same else shooting.objective(*unpack(z)))
+            monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, history[-1], "")
+            if monitor.cancelled:
+                raise StopIteration
+
+        z0 = np.array((list(times0[1:] / T) if opt_t else []) + (list(amps0) if opt_a else []))
+        constraints = [_interpulse_constraint(problem, len(z0))] if opt_t and n > 1 else []
+        bounds = ([(0.0, 1.0)] * (n - 1) if opt_t else []) + ([(0.0, 1.0)] * n if opt_a else [])
+        try:
+            result = minimize(negative, z0, jac=negative_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
+                              callback=callback, options={"maxiter": problem.solver.max_iterations, "ftol": 1e-13})
+            z = result.x
+        except StopIteration:
+            break
+        times, amps = unpack(z)
+        amps = np.clip(amps, 0.0, 1.0)  # SLSQP may overshoot a bound by rounding
+        runs.append((shooting.objective(times, amps), times, amps, result, index))
+    if not runs:
+        times, amps = starts[0], amps0
+        value = shooting.objective(times, amps)
+        return times, amps, value, "cancelled", "cancelled before the first start finished", {"method": "SLSQP"}
+    value, times, amps, result, index = max(runs, key=lambda r: r[0])
+    status = "cancelled" if monitor.cancelled else ("converged" if result.success else
+                                                    ("max_iterations" if result.status == 9 else "failed"))
+    message = (f"best of {len(runs)} starts (start {index + 1}): {result.message}")
+    info = {"method": "SLSQP (scipy), multi-start", "starts": len(starts), "starts_finished": len(runs),
+            "iterations": int(sum(r[3].nit for r in runs)), "best_start": index + 1,
+            "start_objectives": [r[0] for r in runs], "optimizer_message": str(result.message)}
+    return times, amps, value, status, message, info
+
+
+def _interpulse_constraint(problem: PulseProblem, size: int) -> dict:
+    """t_{i+1} - t_i - I_m >= 0 for i = 1..n, with t_1 = 0 and t_{n+1} = T, in z = t_2..t_n / T."""
+    n, T, gap = problem.count, problem.t_final, problem.min_interval
+    jacobian = np.zeros((n, size))
+    for i in range(n):
+        if i < n - 1:
+            jacobian[i, i] = T  # t_{i+2} starts gap i+1
+        if i > 0:
+            jacobian[i, i - 1] = -T  # t_{i+1} ends it
+
+    def gaps(z):
+        times = np.concatenate([[0.0], z[: n - 1] * T, [T]])
+        return np.diff(times) - gap
+
+    return {"type": "ineq", "fun": gaps, "jac": lambda z: jacobian}

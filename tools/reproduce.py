@@ -1,0 +1,225 @@
+"""Reproductions of the seed documents: the thesis' Tables 4-1 to 4-4 and the paper's trains.
+
+Each problem is solved (and certified) into its own directory as it finishes, so an
+interrupted run keeps every finished problem; the tables cover what was finished.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from . import paths
+from .api import solve_to
+from .problems import PulseProblem, load_problem
+from .progress import Monitor
+from .published import (BAKIR_BEST, BAKIR_TRAINS, METRIC_KEYS, THESIS_BASELINE, THESIS_TABLE, THESIS_WEIGHTS,
+                        thesis_metrics)
+from .results import write_atomic
+
+THESIS_FILES = ["j1", "j1_2ma", "j1_2b2", "j2", "j2_2ma", "j2_2mf", "j2_2b2", "j3", "j3_2mf", "j3_2b2",
+                "thesis_baseline"]
+BAKIR_FILES = ["bakir_times", "bakir_amplitudes", "bakir_times_amplitudes", "bakir_fatigue"]
+
+
+@dataclass
+class Reproduction:
+    name: str  # thesis or bakir
+    out_dir: Path
+    results: dict[str, dict] = field(default_factory=dict)  # problem name -> result data
+    directories: dict[str, Path] = field(default_factory=dict)
+    rows: list[dict] = field(default_factory=list)
+    complete: bool = False
+    tables: dict[str, str] = field(default_factory=dict)  # title -> markdown
+
+
+def slug(name: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in name.lower()).strip("_")
+
+
+def _solve_all(todo: list[tuple], out: Path, fmu_dir, monitor: Monitor, rep: Reproduction) -> bool:
+    """Solve (or, with a strategy, evaluate) each (problem, strategy) in turn."""
+    for k, (problem, strategy) in enumerate(todo, start=1):
+        if monitor.cancelled:
+            return False
+        monitor.note(f"[{k}/{len(todo)}] {problem.name}: {'solving' if strategy is None else 'evaluating'}")
+        directory = out / slug(problem.name)
+        solution, data, _ = solve_to(problem, directory, fmu_dir, monitor, strategy=strategy)
+        rep.results[problem.name] = data
+        rep.directories[problem.name] = directory
+        verdict = data.get("certificate", {}).get("verdict", "not checked")
+        monitor.note(f"[{k}/{len(todo)}] {problem.name}: J = {solution.objective:.8g}, {solution.status}, "
+                     f"{solution.solver['wall_time']:.2f} s, necessary conditions {verdict}")
+    return not monitor.cancelled
+
+
+# ----------------------------------------------------------------------------------------
+# thesis
+
+
+def _j(weights, metrics: dict, effort_cost: float) -> float:
+    wa, wf, wb = weights
+    return wa * metrics["a"] - wf * metrics["b"] - wb * effort_cost
+
+
+def thesis_rows(results: dict[str, dict]) -> list[dict]:
+    baseline = results.get(THESIS_BASELINE)
+    rows = []
+    for name in [*THESIS_WEIGHTS, THESIS_BASELINE]:
+        data = results.get(name)
+        if data is None:
+            continue
+        weights = THESIS_WEIGHTS.get(name, (1, 0, 1))
+        published = thesis_metrics(name)
+        recomputed = {k: data["metrics"].get(k) for k in METRIC_KEYS}
+        row = {"name": name, "weights": weights, "table": THESIS_TABLE[name][6], "published": published,
+               "recomputed": recomputed, "J": data["objective"], "status": data["status"],
+               "verdict": data.get("certificate", {}).get("verdict", "not checked")}
+        t_final = data["problem"]["horizon"]["t_final"]
+        # J of the published strategy from its metrics: int B^2 >= c^2/T (Cauchy-Schwarz)
+        row["J_published_at_most"] = _j(weights, published, published["c"] ** 2 / t_final)
+        if baseline is not None and name != THESIS_BASELINE:
+            row["J_baseline"] = _j(weights, baseline["metrics"], baseline["final_state"]["e"])
+        rows.append(row)
+    return rows
+
+
+def _number(x, digits=5) -> str:
+    return "-" if x is None else f"{x:.{digits}g}"
+
+
+def thesis_markdown(rows: list[dict]) -> str:
+    head = ("| objective | (wA, wF, wB) | a pub | a | b pub | b | c pub | c | a/b pub | a/b | a/c pub | a/c | "
+            "a/(bc) pub | a/(bc) | J | J baseline | J pub at most | conditions |")
+    lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
+    for r in rows:
+        p, q = r["published"], r["recomputed"]
+        cells = [r["name"], str(tuple(r["weights"]))]
+        for k in METRIC_KEYS:
+            cells += [_number(p[k]), _number(q[k])]
+        cells += [_number(r["J"], 7), _number(r.get("J_baseline"), 7), _number(r["J_published_at_most"], 7),
+                  r["verdict"]]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def thesis_findings(rows: list[dict]) -> list[str]:
+    notes = []
+    for r in rows:
+        if r["name"] == THESIS_BASELINE:
+            continue
+        if r["J"] > r["J_published_at_most"] + 1e-6 * max(1.0, abs(r["J"])):
+            notes.append(f"{r['name']}: the published strategy is not optimal: its metrics allow at most "
+                         f"J = {r['J_published_at_most']:.6g}, the certified optimum reaches J = {r['J']:.6g}.")
+        if "J_baseline" in r and r["J"] > r["J_baseline"]:
+            notes.append(f"{r['name']}: the optimum beats the constant effort B = 10 1/s "
+                         f"(J = {r['J']:.6g} against {r['J_baseline']:.6g}).")
+    return notes
+
+
+def reproduce_thesis(out_dir: Path, fmu_dir=None, monitor: Monitor | None = None) -> Reproduction:
+    monitor = monitor or Monitor()
+    out = Path(out_dir)
+    rep = Reproduction("thesis", out)
+    todo = [(load_problem(paths.PROBLEMS / f"{f}.toml"), None) for f in THESIS_FILES]
+    rep.complete = _solve_all(todo, out, fmu_dir, monitor, rep)
+    rep.rows = thesis_rows(rep.results)
+    rep.tables["Tables 4-1 to 4-4: published and recomputed"] = thesis_markdown(rep.rows)
+    _write_summary(rep, thesis_findings(rep.rows))
+    return rep
+
+
+# ----------------------------------------------------------------------------------------
+# Bakir et al.
+
+
+def bakir_train_problems() -> list[tuple[PulseProblem, tuple]]:
+    """The published trains, each as the pulse-times problem evaluated at that train (so that
+    the certificate checks whether it is optimal for the times)."""
+    times_problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    return [(replace(times_problem, name=f"published: {name}", title=f"Bakir et al., {source}: {name}"),
+             (list(times), [1.0] * len(times)))
+            for name, (times, _, source) in BAKIR_TRAINS.items()]
+
+
+def bakir_rows(results: dict[str, dict]) -> list[dict]:
+    rows = []
+    for name, (times, published, source) in BAKIR_TRAINS.items():
+        data = results.get(f"published: {name}")
+        if data is None:
+            continue
+        rows.append({"name": name, "source": source, "kind": "published train", "times": times,
+                     "published_F": published, "F": data["final_state"]["F"], "J": data["objective"],
+                     "verdict": data.get("certificate", {}).get("verdict", "not checked"), "status": data["status"]})
+    for file in BAKIR_FILES:
+        problem = load_problem(paths.PROBLEMS / f"{file}.toml")
+        data = results.get(problem.name)
+        if data is None:
+            continue
+        rows.append({"name": problem.name, "source": "recomputed", "kind": "optimized",
+                     "times": data["pulses"]["times"], "amplitudes": data["pulses"]["amplitudes"],
+                     "published_F": None, "F": data["final_state"]["F"], "J": data["objective"],
+                     "verdict": data.get("certificate", {}).get("verdict", "not checked"), "status": data["status"]})
+    return rows
+
+
+def bakir_markdown(rows: list[dict]) -> str:
+    lines = ["| train | source | F(T) published (N) | F(T) by the FMU (N) | pulse times (ms) | conditions |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        times = ", ".join(f"{1000 * t:.1f}" for t in r["times"])
+        lines.append(f"| {r['name']} | {r['source']} | {_number(r['published_F'], 5)} | {r['F']:.4f} | {times} | "
+                     f"{r['verdict']} |")
+    return "\n".join(lines) + "\n"
+
+
+def bakir_findings(rows: list[dict]) -> list[str]:
+    notes = []
+    for r in rows:
+        if r["published_F"] is not None and abs(r["F"] - r["published_F"]) > 0.5:
+            notes.append(f"{r['name']}: simulating the published times gives F(T) = {r['F']:.2f} N, not the "
+                         f"published {r['published_F']:.2f} N (the printed times do not reproduce their own force).")
+    optimized = [r for r in rows if r["kind"] == "optimized" and r["name"] == "pulse times"]
+    if optimized:
+        best = optimized[0]["F"]
+        notes.append(f"pulse times: F(T) = {best:.4f} N, {'at least' if best >= BAKIR_BEST else 'below'} the best "
+                     f"published {BAKIR_BEST} N (Bocop).")
+    return notes
+
+
+def reproduce_bakir(out_dir: Path, fmu_dir=None, monitor: Monitor | None = None) -> Reproduction:
+    monitor = monitor or Monitor()
+    out = Path(out_dir)
+    rep = Reproduction("bakir", out)
+    todo = bakir_train_problems() + [(load_problem(paths.PROBLEMS / f"{f}.toml"), None) for f in BAKIR_FILES]
+    rep.complete = _solve_all(todo, out, fmu_dir, monitor, rep)
+    rep.rows = bakir_rows(rep.results)
+    rep.tables["Tables 1-2: published trains through the FMU, and the optima"] = bakir_markdown(rep.rows)
+    _write_summary(rep, bakir_findings(rep.rows))
+    return rep
+
+
+def _write_summary(rep: Reproduction, findings: list[str]):
+    text = f"# Reproduction: {rep.name}\n\n"
+    if not rep.complete:
+        text += "**Interrupted: the tables cover the problems finished before the interruption.**\n\n"
+    for title, table in rep.tables.items():
+        text += f"## {title}\n\n{table}\n"
+    if findings:
+        text += "## Findings\n\n" + "".join(f"- {f}\n" for f in findings)
+    rep.tables["findings"] = "\n".join(findings)
+    write_atomic(rep.out_dir / f"{rep.name}_summary.md", text)
+    write_atomic(rep.out_dir / f"{rep.name}_summary.json",
+                 json.dumps({"complete": rep.complete, "rows": rep.rows, "findings": findings,
+                             "results": {k: str(v / "result.json") for k, v in rep.directories.items()}},
+                            indent=1, default=float))
+    buffer = io.StringIO()
+    if rep.rows:
+        writer = csv.writer(buffer)
+        keys = [k for k in rep.rows[0] if not isinstance(rep.rows[0][k], (dict, list, tuple))]
+        writer.writerow(keys)
+        for row in rep.rows:
+            writer.writerow([row.get(k) for k in keys])
+    write_atomic(rep.out_dir / f"{rep.name}_summary.csv", buffer.getvalue())
