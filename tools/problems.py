@@ -389,6 +389,3 @@ def save_problem(problem: Problem, path: str | Path):
     partial.write_text(dumps_toml(problem_to_dict(problem)), encoding="utf-8")
     partial.replace(path)
 
-
-def with_changes(problem: Problem, **changes) -> Problem:
-    return replace(problem, **changes)
