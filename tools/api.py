@@ -1,8 +1,11 @@
 """What scripts call: build the FMUs, solve a problem, write its result."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable
+
+import numpy as np
 
 from . import paths
 from .effort import solve_effort
@@ -42,3 +45,32 @@ def solve_to(problem: Problem, out_dir: Path, fmu_dir: Path | None = None, monit
         data["certificate"] = certify_result(data)
     path = write_result(data, Path(out_dir))
     return solution, data, path
+
+
+BASELINE_EFFORT = 10.0  # 1/s, the thesis' strategy without optimal control
+
+
+def baseline_strategy(problem: Problem):
+    """What the seeds compare with: a constant effort of 10 1/s, or the initial train of
+    Bakir et al. (evenly spread pulses for other trains), all amplitudes 1."""
+    from .problems import PulseProblem
+    from .published import BAKIR_TRAINS
+
+    if isinstance(problem, EffortProblem):
+        low = -np.inf if problem.lower is None else problem.lower
+        high = np.inf if problem.upper is None else problem.upper
+        return "constant effort B = 10 1/s", np.full(problem.intervals, float(np.clip(BASELINE_EFFORT, low, high)))
+    assert isinstance(problem, PulseProblem)
+    initial = BAKIR_TRAINS["initial"][0]
+    gaps = np.diff(np.append(initial, problem.t_final))
+    if problem.count == len(initial) and gaps.min() >= problem.min_interval - 1e-12 and initial[-1] < problem.t_final:
+        return "initial train of Bakir et al.", (list(initial), [1.0] * problem.count)
+    return "evenly spread train", ([problem.t_final * i / problem.count for i in range(problem.count)],
+                                   [1.0] * problem.count)
+
+
+def baseline_result(problem: Problem, fmu_dir: Path | None = None) -> dict:
+    """The baseline strategy evaluated on the same problem (so its J compares), as result data."""
+    name, strategy = baseline_strategy(problem)
+    renamed = replace(problem, name=name, title=f"baseline: {name}")
+    return solution_to_dict(solve(renamed, fmu_dir, strategy=strategy))

@@ -45,9 +45,10 @@ def cmd_solve(args) -> int:
     if certificate:
         _say(f"necessary conditions: {certificate['verdict']}")
     if args.report:
+        from .api import baseline_result
         from .report import write_problem_report
 
-        write_problem_report(data, args.report, result_dir=args.out)
+        write_problem_report(data, args.report, baseline_result(problem, fmu_dir))
         _say(f"report written to {args.report}")
     if solution.status == "cancelled":
         return EXIT_INTERRUPTED

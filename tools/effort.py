@@ -133,7 +133,8 @@ def _maximize(shooting: InputShooting, problem: EffortProblem, monitor: Monitor,
         status, message = "max_iterations", str(result.message)
     elif result.success or "ABNORMAL" in str(result.message):
         # L-BFGS-B ends in an 'abnormal' line search only when no step improves J any more
-        status, message = "converged", str(result.message)
+        status = "converged"
+        message = f"L-BFGS-B converged after {result.nit} iterations ({str(result.message).lower()})"
     else:
         status, message = "failed", str(result.message)
     info = {"method": "single shooting, L-BFGS-B (scipy)", "iterations": int(result.nit),

@@ -110,12 +110,23 @@ def thesis_findings(rows: list[dict]) -> list[str]:
     for r in rows:
         if r["name"] == THESIS_BASELINE:
             continue
-        if r["J"] > r["J_published_at_most"] + 1e-6 * max(1.0, abs(r["J"])):
-            notes.append(f"{r['name']}: the published strategy is not optimal: its metrics allow at most "
-                         f"J = {r['J_published_at_most']:.6g}, the certified optimum reaches J = {r['J']:.6g}.")
+        parts = [f"{r['name']}: the certified optimum reaches J = {r['J']:.6g}"]
         if "J_baseline" in r and r["J"] > r["J_baseline"]:
-            notes.append(f"{r['name']}: the optimum beats the constant effort B = 10 1/s "
-                         f"(J = {r['J']:.6g} against {r['J_baseline']:.6g}).")
+            parts.append(f"against {r['J_baseline']:.6g} for the constant effort B = 10 1/s")
+        if r["J"] > r["J_published_at_most"] + 1e-6 * max(1.0, abs(r["J"])):
+            parts.append(f"the published strategy is not optimal: its metrics allow at most J = "
+                         f"{r['J_published_at_most']:.6g}")
+        notes.append("; ".join(parts) + ".")
+    if any(r["name"].startswith("J3") and r["J"] == 0 for r in rows):
+        notes.append("J3 family: with B >= 0 the best effort is none at all (J = 0, since -MF - B^2 <= 0); "
+                     "the thesis put no bound on B, and without it the problem is unbounded (B < 0 drives MF "
+                     "negative), so its J3 rows cannot be optima of either problem.")
+    baseline = next((r for r in rows if r["name"] == THESIS_BASELINE), None)
+    if baseline:
+        b = baseline["recomputed"]["b"]
+        notes.append(f"Baseline: a, c and the ratios reproduce Table 4-1; b is printed 703.65 where the exact integral "
+                     f"is {b:.6g}: the thesis' trapezoidal rule ran on its solver's mesh, whose late steps of "
+                     f"0.25-0.3 s give exactly 703.65.")
     return notes
 
 

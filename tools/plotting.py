@@ -1,0 +1,128 @@
+"""Figures of strategies and states, shared by the PDF report and the desktop tool.
+
+Every function draws into a matplotlib Figure it is given (no pyplot, no global state), from
+result data (the dict of a result file): the GUI puts the Figure in a Qt canvas, the report
+renders it to a 300 dpi image.
+"""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
+COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf"]
+BASELINE_STYLE = {"color": "0.45", "linestyle": "--", "linewidth": 1.2}
+
+
+def _label(data: dict) -> str:
+    return data["problem"]["meta"]["name"]
+
+
+def _runs(data: dict, others: tuple) -> list[tuple[str, dict]]:
+    return [(_label(data), data)] + [(_label(d), d) for d in others]
+
+
+def draw_strategy(fig: Figure, data: dict, baseline: dict | None = None, others: tuple = ()):
+    """The strategy and the states of `data` (and of `others`, overlaid), with the baseline."""
+    if data["model"] == "ThreeCompartment":
+        draw_effort(fig, _runs(data, others), baseline)
+    else:
+        draw_pulses(fig, _runs(data, others), baseline)
+
+
+def draw_effort(fig: Figure, runs: list[tuple[str, dict]], baseline: dict | None = None):
+    fig.clear()
+    ax_b, ax_x = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [1, 1.3]})
+    for k, (label, data) in enumerate(runs):
+        color = COLORS[k % len(COLORS)]
+        edges, values = np.array(data["control"]["time"]), np.array(data["control"]["value"])
+        ax_b.step(edges, np.append(values, values[-1]), where="post", color=color, linewidth=1.5, label=label)
+        tr = data["trajectory"]
+        t = np.array(tr["time"])
+        for name, style in (("MA", "-"), ("MF", ":"), ("Muc", "-.")):
+            ax_x.plot(t, tr[name], style, color=color, linewidth=1.4,
+                      label=f"{name} ({label})" if len(runs) > 1 else name)
+    if baseline is not None:
+        b_edges, b_values = np.array(baseline["control"]["time"]), np.array(baseline["control"]["value"])
+        ax_b.step(b_edges, np.append(b_values, b_values[-1]), where="post", label="baseline: " + _label(baseline),
+                  **BASELINE_STYLE)
+        tr = baseline["trajectory"]
+        for name in ("MA", "MF"):
+            ax_x.plot(tr["time"], tr[name], label=f"{name} baseline", **BASELINE_STYLE)
+    ax_b.set_ylabel("brain effort B (1/s)")
+    ax_b.set_yscale("symlog", linthresh=0.1)
+    ax_b.legend(loc="upper right", fontsize=8)
+    ax_b.grid(True, alpha=0.3)
+    ax_x.set_xlabel("time t (s)")
+    ax_x.set_ylabel("motor units (% of pool)")
+    ax_x.legend(loc="best", fontsize=8, ncol=2)
+    ax_x.grid(True, alpha=0.3)
+    ax_b.set_title("Effort strategy B(t) and motor units: active MA, fatigued MF, resting Muc", fontsize=10)
+    fig.tight_layout()
+
+
+def draw_pulses(fig: Figure, runs: list[tuple[str, dict]], baseline: dict | None = None):
+    fig.clear()
+    entries = list(runs) + ([("baseline: " + _label(baseline), baseline)] if baseline is not None else [])
+    grid = fig.add_gridspec(3, 2, height_ratios=[0.35 + 0.25 * len(entries), 1.4, 1.0])
+    ax_p = fig.add_subplot(grid[0, :])
+    ax_f = fig.add_subplot(grid[1, :], sharex=ax_p)
+    ax_a = fig.add_subplot(grid[2, 0], sharex=ax_p)
+    ax_k = fig.add_subplot(grid[2, 1], sharex=ax_p)
+    rows = []
+    for k, (label, data) in enumerate(entries):
+        is_base = baseline is not None and data is baseline
+        style = dict(BASELINE_STYLE) if is_base else {"color": COLORS[k % len(COLORS)], "linewidth": 1.5}
+        times = 1000 * np.array(data["pulses"]["times"])
+        amps = np.array(data["pulses"]["amplitudes"])
+        row = len(entries) - 1 - k  # one raster row per train, the first on top
+        ax_p.vlines(times, row, row + 0.8 * amps, colors=style["color"], linewidth=2.5)
+        rows.append((row + 0.4, label))
+        tr = data["trajectory"]
+        t = 1000 * np.array(tr["time"])
+        ax_f.plot(t, tr["F"], label=label, **style)
+        ax_a.plot(t, tr["A"], **style)
+        ax_k.plot(t, 1000 * np.array(tr["tau1"]), **style)
+    ax_p.set_yticks([r for r, _ in rows], [_short(l) for _, l in rows], fontsize=7)
+    ax_p.set_ylabel("amplitude (1)", fontsize=8)
+    ax_p.set_ylim(-0.1, len(entries))
+    ax_p.set_title("Pulse trains (bar height = amplitude), force and fatigue states", fontsize=10)
+    ax_f.set_ylabel("force F (N)")
+    ax_f.legend(loc="upper left", fontsize=8)
+    ax_a.set_ylabel("A (N/s)")
+    ax_k.set_ylabel("tau1 (ms)")
+    for ax in (ax_a, ax_k):
+        ax.set_xlabel("time t (ms)")
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+    for ax in (ax_p, ax_f, ax_a, ax_k):
+        ax.grid(True, alpha=0.3)
+    ax_p.tick_params(labelbottom=False)
+    fig.tight_layout()
+
+
+def _short(label: str, width: int = 22) -> str:
+    return label if len(label) <= width else label[: width - 1] + "…"
+
+
+def draw_history(fig: Figure, history: list[float], label: str = "objective J"):
+    fig.clear()
+    ax = fig.subplots()
+    if history:
+        ax.plot(range(1, len(history) + 1), history, "o-", markersize=3)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel(label)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+
+
+def figure_png(draw, width_in: float, height_in: float, dpi: int = 300) -> bytes:
+    """Render `draw(fig)` to PNG bytes at `dpi` (300: legible in print)."""
+    fig = Figure(figsize=(width_in, height_in), dpi=dpi)
+    FigureCanvasAgg(fig)
+    draw(fig)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()
