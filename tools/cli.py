@@ -116,30 +116,30 @@ def parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="build all FMUs from the Modelica sources into build/fmus")
     b.add_argument("--out", type=Path, default=None)
     b.add_argument("--force", action="store_true", help="rebuild even if nothing changed")
-    b.set_defaults(run=cmd_build)
+    b.set_defaults(handler=cmd_build)
     s = sub.add_parser("solve", help="solve a problem file")
     s.add_argument("problem", type=Path)
     s.add_argument("--out", type=Path, required=True, help="directory for result.json and trajectory.csv")
     s.add_argument("--report", type=Path, default=None, help="also write a PDF report")
-    s.set_defaults(run=cmd_solve)
+    s.set_defaults(handler=cmd_solve)
     c = sub.add_parser("check", help="check the necessary optimality conditions of a result file")
     c.add_argument("result", type=Path)
     c.add_argument("--no-write", action="store_true", help="do not add the certificate to the result file")
-    c.set_defaults(run=cmd_check)
+    c.set_defaults(handler=cmd_check)
     r = sub.add_parser("reproduce", help="reproduce the tables of a seed document")
     r.add_argument("which", choices=["thesis", "bakir"])
     r.add_argument("--out", type=Path, required=True)
     r.add_argument("--report", type=Path, default=None)
-    r.set_defaults(run=cmd_reproduce)
+    r.set_defaults(handler=cmd_reproduce)
     d = sub.add_parser("demo", help="build, reproduce both seed documents and write their reports")
     d.add_argument("--out", type=Path, default=Path("out/demo"))
-    d.set_defaults(run=cmd_demo)
+    d.set_defaults(handler=cmd_demo)
     g = sub.add_parser("gui", help="start the desktop tool")
     g.add_argument("problem", type=Path, nargs="?")
     g.add_argument("--run", action="store_true", help="solve the problem at start")
     g.add_argument("--screenshot", type=Path, default=None, help="save a picture of the window and exit")
     g.add_argument("--result", type=Path, default=None, help="open a result file")
-    g.set_defaults(run=cmd_gui)
+    g.set_defaults(handler=cmd_gui)
     return p
 
 
@@ -151,7 +151,7 @@ def main(argv=None) -> int:
 
     args = parser().parse_args(argv)
     try:
-        return args.run(args)
+        return args.handler(args)
     except (ProblemError, ModelError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

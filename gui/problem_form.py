@@ -1,0 +1,240 @@
+"""The problem form: every field of a problem file, with units, validated as the user types.
+
+The form holds the same document as a TOML problem file (tools.problems.problem_to_dict);
+validation is tools.problems.problem_from_dict itself, so the form and the files can never
+disagree about what a valid problem is.
+"""
+from __future__ import annotations
+
+from PySide6.QtCore import Signal
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QFormLayout, QGroupBox, QHBoxLayout, QLabel, QLineEdit,
+                               QStackedWidget, QVBoxLayout, QWidget)
+
+from tools.problems import EFFORT_MODEL, PULSE_MODEL, Problem, ProblemError, problem_from_dict, problem_to_dict
+
+# (path in the document, label, unit, kind); kind: number, integer, text, optional number, list
+EFFORT_FIELDS = [
+    (("meta", "name"), "name", "", "text"),
+    (("horizon", "t_final"), "horizon T", "s", "number"),
+    (("control", "intervals"), "intervals N", "", "integer"),
+    (("control", "lower"), "lower bound on B (empty: none)", "1/s", "optional number"),
+    (("control", "upper"), "upper bound on B (empty: none)", "1/s", "optional number"),
+    (("control", "fixed"), "constant B to simulate (empty: optimize)", "1/s", "optional number"),
+    (("control", "initial"), "starting guess for B", "1/s", "number"),
+    (("objective", "weights", "MA"), "weight wA on MA", "", "number"),
+    (("objective", "weights", "MF"), "weight wF on MF", "", "number"),
+    (("objective", "weights", "B2"), "weight wB on B²", "", "number"),
+    (("objective", "exponents", "MA"), "exponent pA on MA", "", "number"),
+    (("objective", "exponents", "MF"), "exponent pF on MF", "", "number"),
+    (("solver", "tolerance"), "integrator tolerance", "", "optional number"),
+]
+PULSE_FIELDS = [
+    (("meta", "name"), "name", "", "text"),
+    (("horizon", "t_final"), "train duration T", "s", "number"),
+    (("pulses", "count"), "pulses n", "", "integer"),
+    (("pulses", "min_interval"), "minimum interpulse I_m", "s", "number"),
+    (("pulses", "times"), "pulse times (empty: evenly spread)", "s", "list"),
+    (("pulses", "amplitudes"), "amplitudes (empty: all 1)", "1", "list"),
+    (("objective_pulses", "weights", "F"), "weight on F(T)", "1/N", "optional number"),
+    (("objective_pulses", "weights", "A"), "weight on A(T)", "s/N", "optional number"),
+    (("objective_pulses", "weights", "Km"), "weight on Km(T)", "", "optional number"),
+    (("objective_pulses", "weights", "tau1"), "weight on tau1(T)", "1/s", "optional number"),
+    (("solver", "starts"), "multi-start count", "", "optional integer"),
+    (("solver", "tolerance"), "integrator tolerance", "", "optional number"),
+]
+
+
+def _get(doc: dict, path: tuple):
+    for key in path:
+        if not isinstance(doc, dict) or key not in doc:
+            return None
+        doc = doc[key]
+    return doc
+
+
+def _set(doc: dict, path: tuple, value):
+    for key in path[:-1]:
+        doc = doc.setdefault(key, {})
+    doc[path[-1]] = value
+
+
+def _format(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, list):
+        return ", ".join(repr(v) for v in value)
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+class FieldError(ValueError):
+    pass
+
+
+def _parse(text: str, kind: str, label: str):
+    text = text.strip()
+    if kind == "text":
+        return text
+    if not text:
+        if kind.startswith("optional") or kind == "list":
+            return None
+        raise FieldError(f"{label}: a value is needed")
+    try:
+        if kind.endswith("integer"):
+            return int(text)
+        if kind.endswith("number"):
+            return float(text)
+        return [float(x) for x in text.replace(";", ",").split(",") if x.strip()]
+    except ValueError:
+        expected = {"integer": "a whole number", "number": "a number", "list": "numbers separated by commas"}
+        raise FieldError(f"{label}: expected {expected[kind.split()[-1]]}, got {text!r}") from None
+
+
+class FieldsPanel(QWidget):
+    changed = Signal()
+
+    def __init__(self, fields):
+        super().__init__()
+        self.fields = fields
+        self.edits: dict[tuple, QLineEdit] = {}
+        layout = QFormLayout(self)
+        for path, label, unit, kind in fields:
+            edit = QLineEdit()
+            edit.setObjectName(".".join(path))
+            edit.setToolTip(f"{'.'.join(path)} ({unit or 'no unit'})")
+            edit.textChanged.connect(self.changed)
+            row = QHBoxLayout()
+            row.addWidget(edit)
+            row.addWidget(QLabel(unit or " "))
+            layout.addRow(label, row)
+            self.edits[path] = edit
+
+    def fill(self, doc: dict):
+        for path, *_ in self.fields:
+            edit = self.edits[path]
+            edit.blockSignals(True)
+            edit.setText(_format(_get(doc, path)))
+            edit.blockSignals(False)
+
+    def read(self, doc: dict) -> list[str]:
+        errors = []
+        for path, label, unit, kind in self.fields:
+            try:
+                value = _parse(self.edits[path].text(), kind, label)
+            except FieldError as exc:
+                errors.append(str(exc))
+                self.edits[path].setStyleSheet("background: #fde2e1")
+                continue
+            self.edits[path].setStyleSheet("")
+            if value is not None:
+                _set(doc, path, value)
+        return errors
+
+    def mark(self, key: str):
+        """Highlight the field a ProblemError names: its key is '[table] name', or the table of
+        a group of fields ('[objective] weights')."""
+        for path, edit in self.edits.items():
+            own = f"[{'.'.join(path[:-1])}] {path[-1]}"
+            group = f"[{'.'.join(path[:-2])}] {path[-2]}" if len(path) > 2 else None
+            if key in (own, group):
+                edit.setStyleSheet("background: #fde2e1")
+
+
+class ProblemForm(QGroupBox):
+    """Model choice and the fields of its problem; `problem()` is the validated problem."""
+
+    validity_changed = Signal(bool, str)
+
+    def __init__(self):
+        super().__init__("Problem")
+        self.model = QComboBox()
+        self.model.setObjectName("model")
+        self.model.addItems([EFFORT_MODEL, PULSE_MODEL])
+        self.effort = FieldsPanel(EFFORT_FIELDS)
+        self.pulses = FieldsPanel(PULSE_FIELDS)
+        self.optimize_times = QCheckBox("optimize the pulse times")
+        self.optimize_amplitudes = QCheckBox("optimize the amplitudes")
+        pulse_page = QWidget()
+        pulse_layout = QVBoxLayout(pulse_page)
+        pulse_layout.setContentsMargins(0, 0, 0, 0)
+        pulse_layout.addWidget(self.pulses)
+        pulse_layout.addWidget(self.optimize_times)
+        pulse_layout.addWidget(self.optimize_amplitudes)
+        self.stack = QStackedWidget()
+        self.stack.addWidget(self.effort)
+        self.stack.addWidget(pulse_page)
+        self.status = QLabel()
+        self.status.setObjectName("validation")
+        self.status.setWordWrap(True)
+        layout = QVBoxLayout(self)
+        layout.addWidget(self.model)
+        layout.addWidget(self.stack)
+        layout.addWidget(self.status)
+        self._extra: dict = {}  # keys of the document the form has no field for (kept on save)
+        self._problem: Problem | None = None
+        self.model.currentIndexChanged.connect(self._model_changed)
+        for widget in (self.effort, self.pulses):
+            widget.changed.connect(self.validate)
+        for box in (self.optimize_times, self.optimize_amplitudes):
+            box.toggled.connect(self.validate)
+
+    def _model_changed(self, index: int):
+        self.stack.setCurrentIndex(index)
+        self.validate()
+
+    def set_problem(self, problem: Problem):
+        doc = problem_to_dict(problem)
+        # what the form has no field for (title, published row, model parameters) is kept as it was
+        self._extra = {"model": doc["model"], "meta": {k: v for k, v in doc["meta"].items() if k != "name"}}
+        self.model.blockSignals(True)
+        self.model.setCurrentText(problem.model)
+        self.stack.setCurrentIndex(self.model.currentIndex())
+        self.model.blockSignals(False)
+        panel = self.effort if problem.model == EFFORT_MODEL else self.pulses
+        panel.fill(doc)
+        if problem.model == PULSE_MODEL:
+            for box, item in ((self.optimize_times, "times"), (self.optimize_amplitudes, "amplitudes")):
+                box.blockSignals(True)
+                box.setChecked(item in problem.optimize)
+                box.blockSignals(False)
+        self.validate()
+
+    def document(self) -> tuple[dict, list[str]]:
+        model = self.model.currentText()
+        doc: dict = {"meta": dict(self._extra.get("meta", {})), "model": {**self._extra.get("model", {}), "name": model}}
+        if self._extra.get("model", {}).get("name") not in (None, model):
+            doc["model"].pop("parameters", None)  # those of the other model
+        if model == EFFORT_MODEL:
+            errors = self.effort.read(doc)
+        else:
+            errors = self.pulses.read(doc)
+            doc.setdefault("pulses", {})["optimize"] = (["times"] if self.optimize_times.isChecked() else []) + \
+                (["amplitudes"] if self.optimize_amplitudes.isChecked() else [])
+            weights = doc.get("objective_pulses", {}).get("weights", {})
+            doc["objective_pulses"] = ({"maximize": "F_final"} if weights in ({}, {"F": 1.0})
+                                       else {"maximize": "weighted", "weights": weights})
+        return doc, errors
+
+    def validate(self) -> bool:
+        doc, errors = self.document()
+        self._problem = None
+        if not errors:
+            try:
+                self._problem = problem_from_dict(doc, "form", default_name="problem")
+            except ProblemError as exc:
+                (self.effort if doc["model"]["name"] == EFFORT_MODEL else self.pulses).mark(exc.key)
+                errors = [str(exc).removeprefix("form: ")]
+        message = "valid" if not errors else errors[0]
+        self.status.setText(("✔ " if not errors else "✖ ") + message)
+        self.status.setStyleSheet("color: #1a7f37" if not errors else "color: #b42318")
+        self.validity_changed.emit(not errors, message)
+        return not errors
+
+    def problem(self) -> Problem:
+        if self._problem is None and not self.validate():
+            raise ProblemError("form", "", self.status.text().removeprefix("✖ "))
+        return self._problem
+
+    def edit(self, path: str) -> QLineEdit:
+        """The field of `path` (e.g. 'horizon.t_final') in the visible panel, for tests and scripts."""
+        panel = self.effort if self.model.currentText() == EFFORT_MODEL else self.pulses
+        return panel.edits[tuple(path.split("."))]
