@@ -79,7 +79,7 @@ def make_layout(model: ExplicitModel, identifier: str) -> Layout:
             description=p.description, unit=p.unit, min=p.min, max=p.max)
     for i, p in enumerate(model.constants):
         add(name=p.name, kind="constant", index=i, integer=p.integer, causality="local", variability="constant",
-            initial="exact", start=p.start, description=p.description + " (fixed when the FMU was built)",
+            initial="exact", start=p.start, description=p.description,
             unit=p.unit, min=p.min, max=p.max)
     for i, p in enumerate(model.calculated):
         tunable = bool(tunable_syms) and ca.depends_on(p.start_expr, ca.vertcat(*tunable_syms))

@@ -10,7 +10,7 @@ from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from PySide6.QtCore import Qt, Signal  # noqa: E402
 from PySide6.QtGui import QAction, QColor  # noqa: E402
-from PySide6.QtWidgets import (QFileDialog, QHBoxLayout, QLabel, QListWidget, QListWidgetItem,  # noqa: E402
+from PySide6.QtWidgets import (QFileDialog, QHBoxLayout, QHeaderView, QLabel, QListWidget, QListWidgetItem,  # noqa: E402
                                QMainWindow, QMessageBox, QProgressBar, QPushButton, QSplitter, QTableWidget,
                                QTableWidgetItem, QTabWidget, QVBoxLayout, QWidget)
 
@@ -92,8 +92,8 @@ class MainWindow(QMainWindow):
         strategy = QWidget()
         strategy_layout = QVBoxLayout(strategy)
         strategy_layout.addWidget(self.verdict)
-        strategy_layout.addWidget(self.strategy_canvas, 3)
-        strategy_layout.addWidget(self.metrics, 1)
+        strategy_layout.addWidget(self.strategy_canvas, 5)
+        strategy_layout.addWidget(self.metrics, 2)
         certificate = QWidget()
         certificate_layout = QVBoxLayout(certificate)
         certificate_layout.addWidget(self.conditions)
@@ -327,8 +327,8 @@ class MainWindow(QMainWindow):
         for r, (label, value, base, unit) in enumerate(rows):
             for c, text in enumerate((label, _fmt(value), _fmt(base), unit)):
                 table.setItem(r, c, QTableWidgetItem(text))
-        table.resizeColumnsToContents()
-        table.horizontalHeader().setStretchLastSection(True)
+        table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
+        table.verticalHeader().setVisible(False)
 
     def metric_values(self) -> dict[str, str]:
         """What the metrics table shows, by quantity (for scripts and tests)."""
