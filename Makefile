@@ -4,11 +4,12 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# Debian packages: a C compiler for the FMUs, the libraries Qt needs without a screen,
-# poppler and Xvfb for looking at reports and windows.
-APT_PACKAGES := gcc libc6-dev libegl1 libgl1 libxkbcommon0 libfontconfig1 libglib2.0-0 libdbus-1-3 poppler-utils xvfb
+# Debian packages: a C compiler for the FMUs and the libraries Qt needs without a screen.
+APT_PACKAGES := gcc libc6-dev libegl1 libgl1 libxkbcommon0 libfontconfig1 libglib2.0-0 libdbus-1-3
+# For looking at what the project produces (make look-tools): PDF pages as PNG, a real X display.
+LOOK_PACKAGES := poppler-utils xvfb
 
-.PHONY: demo test bench fmus system-deps clean
+.PHONY: demo test bench fmus system-deps look-tools clean
 
 demo: $(STAMP)
 	$(BIN)/fatigue-opt demo --out out/demo
@@ -21,6 +22,9 @@ bench: $(STAMP)
 
 fmus: $(STAMP)
 	$(BIN)/fatigue-opt build
+
+look-tools:
+	$(MAKE) system-deps APT_PACKAGES="$(LOOK_PACKAGES)"
 
 system-deps:
 	@missing=$$(for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
