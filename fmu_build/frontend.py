@@ -134,15 +134,13 @@ def load_package(root: Path) -> Package:
             node = node.classes[part]
         for name in node.classes:
             files[f"{within}.{name}" if within else name] = str(path)
-        tree = parsed if tree is None else _extend(tree, parsed)
+        if tree is None:
+            tree = parsed
+        else:
+            tree.extend(parsed)
     assertions = _rewrite_asserts(tree, files)
     models = [name for name in _ordered_classes(root, root.name) if _is_model(tree, name)]
     return Package(root, tree, files, models, assertions)
-
-
-def _extend(tree, parsed):
-    tree.extend(parsed)
-    return tree
 
 
 def _within(text: str) -> str:

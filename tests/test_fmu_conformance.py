@@ -128,3 +128,23 @@ def test_building_twice_gives_the_same_fmu_apart_from_its_timestamp(fmu_dir, tmp
                 if name == "modelDescription.xml":
                     x, y = _strip_date(x), _strip_date(y)
                 assert x == y, f"{first.name}: {name} differs between two builds"
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_binary_needs_nothing_beyond_libc_and_libm(fmu, tmp_path, version):
+    unzipped = unzip(fmu("DingForceFatigue", version), tmp_path / "fmu")
+    platform = "linux64" if version == 2 else "x86_64-linux"
+    dynamic = subprocess.run(["readelf", "-d", str(unzipped / "binaries" / platform / "DingForceFatigue.so")],
+                             capture_output=True, text=True, check=True).stdout
+    needed = set(re.findall(r"\(NEEDED\)\s+Shared library: \[([^\]]+)\]", dynamic))
+    assert needed <= {"libm.so.6", "libc.so.6"}, needed
+
+
+def test_runtime_never_prints_exits_or_aborts():
+    """Errors go through the logger callback only (the FMU quality bar of DESIGN.md)."""
+    for path in RUNTIME.glob("*.c"):
+        code = re.sub(r"/\*.*?\*/", "", path.read_text(), flags=re.S)
+        for call in ("printf(", "puts(", "exit(", "abort(", "fprintf(", "perror("):
+            hits = [m.start() for m in re.finditer(re.escape(call), code)
+                    if not code[max(0, m.start() - 2):m.start()].endswith(("sn", "vs", "vsn"))]
+            assert not hits, f"{path.name} calls {call}"

@@ -1,7 +1,6 @@
 """PDF reports: sections, numbers, verdicts, figures, atomic writing."""
 from __future__ import annotations
 
-import io
 
 import pytest
 from matplotlib.figure import Figure
@@ -48,8 +47,7 @@ def test_effort_report_has_every_section_number_and_verdict(effort_report):
 
 
 def test_report_figures_are_print_resolution(effort_report):
-    _, reader = text_of(effort_report[0])[1], PdfReader(str(effort_report[0]))
-    dpis = figures_dpi(reader)
+    dpis = figures_dpi(PdfReader(str(effort_report[0])))
     assert dpis and min(dpis) >= 200
 
 
@@ -77,6 +75,9 @@ def test_reproduction_reports_have_a_page_per_problem(thesis_run, bakir_run, tmp
             assert name in text, name
     thesis_text, _ = text_of(tmp_path / "thesis.pdf")
     assert "Tables 4-1 to 4-4: published and recomputed" in thesis_text and "2286.3" in thesis_text
+    # each problem's page compares with the baseline's J under that problem's weights
+    baseline = thesis_run.results["no strategy (B = 10)"]["final_state"]
+    assert f"{-baseline['b'] - 2 * baseline['e']:.8g}" in thesis_text  # J3 2B2: -MF - 2 B^2
     assert "the published strategy is not optimal" in thesis_text
     bakir_text, _ = text_of(tmp_path / "bakir.pdf")
     assert "315.69" in bakir_text and "MATLAB active-set" in bakir_text

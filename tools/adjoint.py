@@ -24,9 +24,10 @@ import casadi as ca
 import numpy as np
 
 from . import paths
+from .modelica import flat_model
 from .problems import EffortProblem, PulseProblem
 from .published import BAKIR_BEST, THESIS_TABLE, THESIS_WEIGHTS, thesis_metrics
-from .results import ResultError, load_result, result_problem, write_atomic
+from .results import load_result, result_problem, write_atomic
 
 INTEGRATOR = {"abstol": 1e-13, "reltol": 1e-12, "max_num_steps": 200000}
 OBJECTIVE_TOLERANCE = 1e-7  # relative: the result's J recomputed on the symbolic path
@@ -65,13 +66,11 @@ class SymbolicModel:
 def symbolic_model(model: str) -> SymbolicModel:
     """The model as CasADi expressions, from modelica/ through pymoca (not from the FMU)."""
     from fmu_build.explicit import make_explicit
-    from fmu_build.frontend import flatten_model, load_package
 
-    package = load_package(paths.MODELICA)
-    full = next((m for m in package.models if m.split(".")[-1] == model), None)
-    if full is None:
-        raise CertificateError(f"the Modelica package has no model {model}")
-    em = make_explicit(flatten_model(package, full))
+    try:
+        em = make_explicit(flat_model(model))
+    except KeyError as exc:
+        raise CertificateError(str(exc.args[0])) from None
     return SymbolicModel(model, em.t, em.x, em.u, em.p, em.r, em.dx, em.tau, em.x0,
                          [v.name for v in em.states], [v.name for v in em.inputs], [v.name for v in em.parameters],
                          {v.name: v.start for v in em.parameters})

@@ -100,15 +100,19 @@ def read_pulses(data: dict, baseline: dict | None = None) -> list[str]:
                          "closely following another is enhanced, R_i > 1).")
         elif between[-1] > 1.4 * between[0]:
             lines.append(f"The pulses spread out: the intervals grow from {between[0]:.3g} to {between[-1]:.3g} ms.")
-        else:
+        elif between.max() < 1.3 * between.min():
             lines.append(f"The pulses are nearly evenly spread ({between.min():.3g} to {between.max():.3g} ms apart).")
+        else:
+            lines.append(f"The pulses are irregularly spread, {between.min():.3g} to {between.max():.3g} ms apart.")
     tight = [i for i, g in enumerate(gaps) if g <= gap + 1e-9]
     if tight:
         lines.append("As close as allowed (" + f"{1000 * gap:.3g} ms): " +
                      ", ".join(f"pulses {i + 1} and {i + 2}" if i + 1 < len(times) else "the last pulse and the end"
                                for i in tight) + ".")
+    optimized = "amplitudes" in problem["pulses"]["optimize"] and data["status"] != "evaluated"
     if np.all(amps >= 1 - 1e-9):
-        lines.append("Every pulse has the full amplitude: more stimulation always raised the final force here.")
+        lines.append("Every pulse has the full amplitude: more stimulation always raised the final force here."
+                     if optimized else "Every pulse has the full amplitude (fixed, not optimized).")
     else:
         reduced = [f"pulse {i + 1}: {a:.3g}" for i, a in enumerate(amps) if a < 1 - 1e-9]
         lines.append("Reduced amplitudes: " + ", ".join(reduced) + ".")

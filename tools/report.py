@@ -22,7 +22,7 @@ from reportlab.pdfbase import pdfmetrics
 from reportlab.pdfbase.ttfonts import TTFont
 from reportlab.platypus import Image, PageBreak, Paragraph, SimpleDocTemplate, Spacer, Table, TableStyle
 
-from . import paths
+from .modelica import flat_model
 from .plotting import draw_strategy, figure_png
 from .published import BAKIR_BEST, BAKIR_SOURCE, METRIC_KEYS, THESIS_SOURCE, THESIS_TABLE, thesis_metrics
 from .reading import read_strategy
@@ -107,19 +107,10 @@ def _figure(data: dict, baseline: dict | None, others: tuple = (), height_cm: fl
 # the parts of a problem's report
 
 
-@lru_cache(maxsize=4)
-def _model_parameters(model: str) -> tuple:
+def _model_parameters(model: str) -> list[tuple]:
     """(name, default, unit, description) of the model's scalar parameters, from the Modelica source."""
-    from fmu_build.frontend import flatten_model, load_package
-
-    package = load_package(paths.MODELICA)
-    full = next(m for m in package.models if m.split(".")[-1] == model)
-    flat = flatten_model(package, full)
-    rows = []
-    for v in flat.variables:
-        if v.role == "parameter" and "[" not in v.name and v.start_expr is None:
-            rows.append((v.name, v.start, v.unit or "", v.description))
-    return tuple(rows)
+    return [(v.name, v.start, v.unit or "", v.description) for v in flat_model(model).variables
+            if v.role == "parameter" and "[" not in v.name and v.start_expr is None]
 
 
 def parameters_section(data: dict) -> list:
@@ -161,8 +152,9 @@ def problem_section(data: dict) -> list:
                            f"(also before T), amplitudes η_i in [0, 1]"],
                 ["controls", controls]]
     solver = data["solver"]
+    gradient = "" if data["status"] == "evaluated" else f"; {solver.get('gradient', '')}"
     rows.append(["solver", f"{solver.get('method', '')}; integrator tolerance "
-                           f"{solver.get('tolerances', {}).get('integrator', '')}; {solver.get('gradient', '')}"])
+                           f"{solver.get('tolerances', {}).get('integrator', '')}{gradient}"])
     return [_p("The problem", "h2"), _table(rows, [3.0 * cm, PAGE_WIDTH - 3.0 * cm], header=False)]
 
 
@@ -319,7 +311,7 @@ def write_reproduction_report(rep, path: Path):
         if baseline is not None and data is baseline:
             continue
         flow.append(PageBreak())
-        flow += problem_flowables(data, baseline, heading=f"{name}", full=False)
+        flow += problem_flowables(data, _rebased(baseline, data), heading=f"{name}", full=False)
     if baseline is not None:
         flow.append(PageBreak())
         flow += problem_flowables(baseline, None, heading=_label(baseline), full=False)
@@ -331,6 +323,24 @@ def write_reproduction_report(rep, path: Path):
 
 def _label(data: dict) -> str:
     return data["problem"]["meta"]["name"]
+
+
+def _rebased(baseline: dict | None, data: dict) -> dict | None:
+    """The baseline with its objective J computed under the weights of `data`'s problem."""
+    if baseline is None:
+        return None
+    from .problems import EffortProblem, problem_from_dict
+
+    problem = problem_from_dict(data["problem"], "result")
+    if isinstance(problem, EffortProblem):
+        from .effort import terminal_weights
+
+        weights = terminal_weights(problem)
+        if problem.exponents != {"MA": 1.0, "MF": 1.0}:
+            return {**baseline, "objective": None}  # its running integrals have other exponents
+    else:
+        weights = problem.weights
+    return {**baseline, "objective": sum(w * baseline["final_state"][s] for s, w in weights.items())}
 
 
 def _baseline_of(rep) -> dict | None:
