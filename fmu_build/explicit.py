@@ -55,10 +55,6 @@ class ExplicitModel:
     parameter_checks: list[Check]  # asserts on parameters only
     state_checks: list[Check]  # asserts that involve time, states or inputs
 
-    @property
-    def name(self) -> str:
-        return self.flat.short_name
-
 
 def make_explicit(flat: FlatModel) -> ExplicitModel:
     variables = flat.variables

@@ -70,16 +70,6 @@ class FlatModel:
     residuals: ca.SX  # column; every entry must be zero
     assertions: dict[str, Assertion] = field(default_factory=dict)
 
-    @property
-    def short_name(self) -> str:
-        return self.name.split(".")[-1]
-
-    def var(self, name: str) -> Variable:
-        for v in self.variables:
-            if v.name == name:
-                return v
-        raise KeyError(name)
-
     def locate(self, name: str) -> int | None:
         """Line of the declaration of variable `name` (or of its last path component)."""
         return find_declaration_line(Path(self.file).read_text(encoding="utf-8"), name)

@@ -6,7 +6,6 @@ One list serves the C variable table (codegen.py) and both modelDescription.xml 
 from __future__ import annotations
 
 import hashlib
-import re
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -56,10 +55,6 @@ class Layout:
                 if (v.causality == "output" and v.initial in ("approx", "calculated"))
                 or v.causality == "calculatedParameter"
                 or (v.kind in ("state", "derivative") and v.initial in ("approx", "calculated"))]
-
-
-def c_identifier(name: str) -> str:
-    return re.sub(r"\W", "_", name)
 
 
 def make_layout(model: ExplicitModel, identifier: str) -> Layout:

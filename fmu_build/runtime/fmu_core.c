@@ -193,7 +193,7 @@ static void calculated_starts(Instance *inst) {
 /* ------------------------------------------------------------------------------------- */
 /* life cycle */
 
-static size_t max_work(const ModelInfo *m, casadi_int *arg, casadi_int *res, casadi_int *iw, casadi_int *w) {
+static void max_work(const ModelInfo *m, casadi_int *arg, casadi_int *res, casadi_int *iw, casadi_int *w) {
     const CasadiFunction *fs[] = {&m->ode, &m->alg, &m->jvp, &m->vjp, &m->events, &m->calc,
                                   &m->x0, &m->parameter_checks, &m->state_checks};
     size_t i;
@@ -206,7 +206,6 @@ static size_t max_work(const ModelInfo *m, casadi_int *arg, casadi_int *res, cas
         if (i_w > *iw) *iw = i_w;
         if (r_w > *w) *w = r_w;
     }
-    return 0;
 }
 
 static char *copy_string(const char *s) {
