@@ -131,15 +131,9 @@ def thesis_findings(rows: list[dict]) -> list[str]:
 
 
 def reproduce_thesis(out_dir: Path, fmu_dir=None, monitor: Monitor | None = None) -> Reproduction:
-    monitor = monitor or Monitor()
-    out = Path(out_dir)
-    rep = Reproduction("thesis", out)
     todo = [(load_problem(paths.PROBLEMS / f"{f}.toml"), None) for f in THESIS_FILES]
-    rep.complete = _solve_all(todo, out, fmu_dir, monitor, rep)
-    rep.rows = thesis_rows(rep.results)
-    rep.tables["Tables 4-1 to 4-4: published and recomputed"] = thesis_markdown(rep.rows)
-    _write_summary(rep, thesis_findings(rep.rows))
-    return rep
+    return _reproduce("thesis", "Tables 4-1 to 4-4: published and recomputed", todo, thesis_rows, thesis_markdown,
+                      thesis_findings, out_dir, fmu_dir, monitor)
 
 
 # ----------------------------------------------------------------------------------------
@@ -201,14 +195,19 @@ def bakir_findings(rows: list[dict]) -> list[str]:
 
 
 def reproduce_bakir(out_dir: Path, fmu_dir=None, monitor: Monitor | None = None) -> Reproduction:
-    monitor = monitor or Monitor()
-    out = Path(out_dir)
-    rep = Reproduction("bakir", out)
     todo = bakir_train_problems() + [(load_problem(paths.PROBLEMS / f"{f}.toml"), None) for f in BAKIR_FILES]
-    rep.complete = _solve_all(todo, out, fmu_dir, monitor, rep)
-    rep.rows = bakir_rows(rep.results)
-    rep.tables["Tables 1-2: published trains through the FMU, and the optima"] = bakir_markdown(rep.rows)
-    _write_summary(rep, bakir_findings(rep.rows))
+    return _reproduce("bakir", "Tables 1-2: published trains through the FMU, and the optima", todo, bakir_rows,
+                      bakir_markdown, bakir_findings, out_dir, fmu_dir, monitor)
+
+
+def _reproduce(name: str, title: str, todo: list, rows, markdown, findings, out_dir, fmu_dir,
+               monitor: Monitor | None) -> Reproduction:
+    monitor = monitor or Monitor()
+    rep = Reproduction(name, Path(out_dir))
+    rep.complete = _solve_all(todo, rep.out_dir, fmu_dir, monitor, rep)
+    rep.rows = rows(rep.results)
+    rep.tables[title] = markdown(rep.rows)
+    _write_summary(rep, findings(rep.rows))
     return rep
 
 
