@@ -10,7 +10,7 @@ from scipy.optimize import minimize
 from .fmu_driver import FmuFile
 from .problems import EffortProblem
 from .progress import Monitor
-from .shooting import InputShooting
+from .shooting import PANEL_STIFFNESS, InputShooting
 from .solution import Solution, effort_metrics, trapezoid_metrics
 
 TRAJECTORY = ["MA", "MF", "Muc", "B", "a", "b", "c", "e"]
@@ -87,7 +87,7 @@ def solve_effort(problem: EffortProblem, fmu_path, monitor: Monitor | None = Non
     units = {"time": "s", "MA": "%", "MF": "%", "Muc": "%", "B": "1/s", "a": "%.s", "b": "%.s", "c": "1",
              "e": "1/s", "aP": "", "bP": ""}
     solver = {**info, "wall_time": time.perf_counter() - started, "status": status,
-              "tolerances": {"integrator": problem.solver.tolerance, "gradient_panel_h_times_A": 0.25},
+              "tolerances": {"integrator": problem.solver.tolerance, "gradient_panel_h_times_A": PANEL_STIFFNESS},
               "fmu": str(fmu_path), "fmu_sha256": file.sha256, "fmu_evaluations": evaluations,
               "gradient": "adjoint: Gauss collocation (order 6) on FMU directional derivatives"}
     return Solution(problem=problem, objective=value, status=status, message=message, trajectory=traj,
