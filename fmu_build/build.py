@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import html
+import json
 import tempfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -101,17 +102,22 @@ def build_package(modelica_dir: Path, out_dir: Path, progress: Callable[[str], N
                   force: bool = False) -> list[BuiltFmu]:
     """Build all models of the package in `modelica_dir` into `out_dir`/fmi2 and fmi3.
 
-    A stamp of the sources' digest lets an unchanged package skip the build."""
+    A stamp with the sources' digest lets an unchanged package skip the build (and the parse)."""
     out_dir = Path(out_dir)
+    stamp = out_dir / ".source-digest.json"
+    digest = source_digest(Path(modelica_dir))
+    if not force and stamp.is_file():
+        try:
+            recorded = json.loads(stamp.read_text())
+            previous = [BuiltFmu(b["model"], b["identifier"], b["version"], out_dir / b["path"])
+                        for b in recorded["fmus"]]
+        except (ValueError, KeyError, TypeError):
+            recorded, previous = {}, []
+        if recorded.get("digest") == digest and previous and all(b.path.is_file() for b in previous):
+            progress(f"FMUs up to date in {out_dir}")
+            return previous
     package = load_package(Path(modelica_dir))
     ids = identifiers(package.models)
-    expected = [BuiltFmu(name, ids[name], v, fmu_path(out_dir, ids[name], v))
-                for name in package.models for v in VERSIONS]
-    stamp = out_dir / ".source-digest"
-    digest = source_digest(Path(modelica_dir))
-    if not force and stamp.is_file() and stamp.read_text() == digest and all(b.path.is_file() for b in expected):
-        progress(f"FMUs up to date in {out_dir}")
-        return expected
     built = []
     for name in package.models:
         model = make_explicit(flatten_model(package, name))
@@ -119,5 +125,7 @@ def build_package(modelica_dir: Path, out_dir: Path, progress: Callable[[str], N
             built.append(build_fmu(model, ids[name], version, out_dir))
             progress(f"built {built[-1].path} ({name}, FMI {version}.0)")
     stamp.parent.mkdir(parents=True, exist_ok=True)
-    stamp.write_text(digest)
+    stamp.write_text(json.dumps({"digest": digest, "fmus": [
+        {"model": b.model, "identifier": b.identifier, "version": b.version,
+         "path": str(b.path.relative_to(out_dir))} for b in built]}, indent=1))
     return built

@@ -1,6 +1,7 @@
 """The main window: problem form, run controls, plots, metrics, certificate and comparison."""
 from __future__ import annotations
 
+import gc
 import os
 from pathlib import Path
 
@@ -244,6 +245,11 @@ class MainWindow(QMainWindow):
         self.worker.message.connect(self.status.setText)
         self.worker.finished.connect(self._on_finished)
         self.worker.failed.connect(self._on_failed)
+        # Qt objects must be destroyed in their own thread: collect cyclic garbage here, in the
+        # GUI thread, and not at all while the worker runs (a collection in the worker thread
+        # would destroy dead widgets there and crash)
+        gc.collect()
+        gc.disable()
         self.thread = start(self.worker)
         self.run_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
@@ -267,6 +273,8 @@ class MainWindow(QMainWindow):
             self.thread.quit()
             self.thread.wait()
         self.worker, self.thread = None, None
+        gc.enable()
+        gc.collect()
         self.cancel_button.setEnabled(False)
         self.run_button.setEnabled(self.form.validate())
         self.progress.setRange(0, 1)
@@ -403,6 +411,8 @@ class MainWindow(QMainWindow):
             if self.thread is not None:
                 self.thread.quit()
                 self.thread.wait()
+            self.worker, self.thread = None, None
+            gc.enable()
         super().closeEvent(event)
 
 
