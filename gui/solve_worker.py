@@ -5,10 +5,9 @@ import traceback
 
 from PySide6.QtCore import QObject, QThread, Signal
 
-from tools.api import baseline_result, ensure_fmus, solve
+from tools.api import baseline_result, ensure_fmus, solve_and_certify
 from tools.problems import Problem
 from tools.progress import Monitor
-from tools.results import solution_to_dict
 
 
 class SolveWorker(QObject):
@@ -30,13 +29,9 @@ class SolveWorker(QObject):
     def run(self):
         try:
             fmu_dir = ensure_fmus(self.fmu_dir, progress=self.message.emit)
-            self.message.emit(f"solving {self.problem.name}")
-            solution = solve(self.problem, fmu_dir, self.monitor)
-            data = solution_to_dict(solution, command=f"fatigue-opt solve {self.problem.name}.toml (desktop tool)")
-            self.message.emit("checking the necessary conditions")
-            from tools.adjoint import certify_result
-
-            data["certificate"] = certify_result(data)
+            self.message.emit(f"solving {self.problem.name}, then checking the necessary conditions")
+            solution, data = solve_and_certify(self.problem, fmu_dir, self.monitor,
+                                               command=f"fatigue-opt solve {self.problem.name}.toml (desktop tool)")
             baseline = None if solution.status == "unbounded" else baseline_result(self.problem, fmu_dir)
             self.finished.emit(data, baseline)
         except Exception as exc:  # every failure reaches the user as a dialog, none crashes the window

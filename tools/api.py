@@ -38,28 +38,33 @@ def solve_to(problem: Problem, out_dir: Path, fmu_dir: Path | None = None, monit
              certify: bool = True, command: str | None = None, strategy=None) -> tuple[Solution, dict, Path]:
     """Solve (or evaluate `strategy`), certify with the adjoint module, write DIR/result.json
     and DIR/trajectory.csv."""
+    solution, data = solve_and_certify(problem, fmu_dir, monitor, certify, command, strategy)
+    path = write_result(data, Path(out_dir))
+    return solution, data, path
+
+
+def solve_and_certify(problem: Problem, fmu_dir: Path | None = None, monitor: Monitor | None = None,
+                      certify: bool = True, command: str | None = None, strategy=None) -> tuple[Solution, dict]:
+    """Solve (or evaluate `strategy`) and, with `certify`, add the adjoint module's certificate."""
     solution = solve(problem, fmu_dir, monitor, strategy)
     data = solution_to_dict(solution, command)
     if certify:
         from .adjoint import certify_result
         data["certificate"] = certify_result(data)
-    path = write_result(data, Path(out_dir))
-    return solution, data, path
-
-
-BASELINE_EFFORT = 10.0  # 1/s, the thesis' strategy without optimal control
+    return solution, data
 
 
 def baseline_strategy(problem: Problem):
     """What the seeds compare with: a constant effort of 10 1/s, or the initial train of
     Bakir et al. (evenly spread pulses for other trains), all amplitudes 1."""
     from .problems import PulseProblem
-    from .published import BAKIR_TRAINS
+    from .published import BAKIR_TRAINS, THESIS_BASELINE_EFFORT
 
     if isinstance(problem, EffortProblem):
         low = -np.inf if problem.lower is None else problem.lower
         high = np.inf if problem.upper is None else problem.upper
-        return "constant effort B = 10 1/s", np.full(problem.intervals, float(np.clip(BASELINE_EFFORT, low, high)))
+        effort = float(np.clip(THESIS_BASELINE_EFFORT, low, high))
+        return f"constant effort B = {effort:g} 1/s", np.full(problem.intervals, effort)
     assert isinstance(problem, PulseProblem)
     initial = BAKIR_TRAINS["initial"][0]
     gaps = np.diff(np.append(initial, problem.t_final))
