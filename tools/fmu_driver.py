@@ -6,6 +6,7 @@ allocated once; every failing call raises FmuError with the message the FMU logg
 from __future__ import annotations
 
 import hashlib
+import itertools
 import shutil
 import tempfile
 import zipfile
@@ -21,6 +22,21 @@ from fmpy.logging import addLoggerProxy
 
 
 _ONE = (c_double * 1)(1.0)
+
+# fmpy's native logger proxy (it formats the variadic message) keeps one global target: the
+# logger of the last instance it was given. So every instance gets this one logger, and its
+# messages are routed back to it by the componentEnvironment it was instantiated with.
+_MESSAGES: dict[int, list[str]] = {}
+_ENVIRONMENTS = itertools.count(1)  # 0 would arrive as None
+
+
+def _route_message(env, instance, status, category, message):
+    messages = _MESSAGES.get(env)
+    if status >= 1 and messages is not None:
+        messages.append(message.decode(errors="replace"))
+
+
+_ROUTE_MESSAGE = fmi2CallbackLoggerTYPE(_route_message)
 
 
 def _raw_functions(dll):
@@ -107,8 +123,11 @@ class FmuInstance:
         interface = file.md.coSimulation if kind == "CS" else file.md.modelExchange
         self.fmu = cls(guid=file.md.guid, unzipDirectory=file.directory, modelIdentifier=interface.modelIdentifier,
                        instanceName=name)
+        self._environment = next(_ENVIRONMENTS)
+        _MESSAGES[self._environment] = self.messages
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.logger = _ROUTE_MESSAGE
+        self._callbacks.componentEnvironment = self._environment
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self._callbacks))
@@ -117,10 +136,6 @@ class FmuInstance:
         self._raw = _raw_functions(self.fmu.dll)
         self.tolerance, self.stop_time, self.parameters = tolerance, stop_time, dict(parameters)
         self.initialize()
-
-    def _log(self, env, instance, status, category, message):
-        if status >= 1:
-            self.messages.append(message.decode(errors="replace"))
 
     def _call(self, call):
         try:
@@ -230,3 +245,4 @@ class FmuInstance:
             self.fmu.fmi2FreeInstance(self.c)
         finally:
             self.fmu.freeLibrary()
+            _MESSAGES.pop(self._environment, None)
