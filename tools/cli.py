@@ -30,11 +30,34 @@ def cmd_build(args) -> int:
     return EXIT_OK
 
 
+def check_destinations(out: Path | None = None, reports=()):
+    """Before any work: DestinationError unless the output directory and the report files can
+    be written, so that no solve is lost to a destination found bad afterwards."""
+    from .results import check_directory, check_file
+
+    if out is not None:
+        check_directory(out, f"--out {out}")
+    for report in reports:
+        if report is not None:
+            check_file(report, f"--report {report}")
+
+
+def check_writable(path: Path):
+    """Before checking a result file: DestinationError unless the certificate can be added to it."""
+    from .results import DestinationError, check_file
+
+    try:
+        check_file(path, str(path))
+    except DestinationError as exc:
+        raise DestinationError(f"{exc}: cannot add the certificate (--no-write checks without writing)") from None
+
+
 def cmd_solve(args) -> int:
     from .api import solve_to
     from .problems import load_problem
 
     problem = load_problem(args.problem)
+    check_destinations(args.out, [args.report])
     fmu_dir = _fmus(args)
     monitor = Monitor(report=_say)
     with sigint_cancels(monitor):
@@ -59,6 +82,8 @@ def cmd_check(args) -> int:
     from .adjoint import certify_file
 
     try:
+        if not args.no_write:
+            check_writable(args.result)
         certificate = certify_file(args.result, write=not args.no_write)
     except ValueError as exc:  # ResultError and the adjoint module's own input errors
         print(f"error: {exc}", file=sys.stderr)
@@ -72,6 +97,7 @@ def cmd_check(args) -> int:
 def cmd_reproduce(args) -> int:
     from .reproduce import reproduce_bakir, reproduce_thesis
 
+    check_destinations(args.out, [args.report])
     fmu_dir = _fmus(args)
     monitor = Monitor(report=_say, every=2.0)
     run = reproduce_thesis if args.which == "thesis" else reproduce_bakir
@@ -82,6 +108,10 @@ def cmd_reproduce(args) -> int:
             _say(f"\n{title}\n{table}")
     if rep.tables.get("findings"):
         _say("Findings:\n" + rep.tables["findings"])
+    if not rep.written:
+        _say(f"\ninterrupted: {args.out} keeps its earlier reproduction (more complete than this one); "
+             f"nothing of this run was written")
+        return EXIT_INTERRUPTED
     _say(f"\nresults in {args.out}; summary in {Path(args.out) / (rep.name + '_summary.md')}")
     if args.report and rep.results:
         from .report import write_reproduction_report
@@ -93,6 +123,8 @@ def cmd_reproduce(args) -> int:
 
 def cmd_demo(args) -> int:
     out = Path(args.out)
+    for which in ("thesis", "bakir"):
+        check_destinations(out / which, [out / f"{which}_report.pdf"])
     status = EXIT_OK
     for which in ("thesis", "bakir"):
         ns = argparse.Namespace(which=which, out=out / which, report=out / f"{which}_report.pdf",
@@ -148,13 +180,17 @@ def main(argv=None) -> int:
 
     from .fmu_driver import FmuError
     from .problems import ProblemError
+    from .results import DestinationError
 
     args = parser().parse_args(argv)
     try:
         return args.handler(args)
-    except (ProblemError, ModelError) as exc:
+    except (ProblemError, ModelError, DestinationError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:  # e.g. a full disk while writing: the writers keep the earlier files
+        print(f"error: {exc.filename}: {exc.strerror}" if exc.filename else f"error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except FmuError as exc:
         print(f"error: the FMU failed: {exc}", file=sys.stderr)
         return EXIT_FAILED

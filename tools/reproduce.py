@@ -1,13 +1,16 @@
 """Reproductions of the seed documents: the thesis' Tables 4-1 to 4-4 and the paper's trains.
 
 Each problem is solved (and certified) into its own directory as it finishes, so an
-interrupted run keeps every finished problem; the tables cover what was finished.
+interrupted run keeps every finished problem; the tables cover what was finished. A run is
+staged in OUT/.NAME.partial and moved into OUT at its end, unless it was interrupted and OUT
+holds an earlier reproduction with more problems finished: a run never makes OUT worse.
 """
 from __future__ import annotations
 
 import csv
 import io
 import json
+import shutil
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -17,7 +20,7 @@ from .problems import PulseProblem, load_problem
 from .progress import Monitor
 from .published import (BAKIR_BEST, BAKIR_TRAINS, METRIC_KEYS, THESIS_BASELINE, THESIS_TABLE, THESIS_WEIGHTS,
                         thesis_metrics)
-from .results import write_atomic
+from .results import PARTIAL, write_files
 
 THESIS_FILES = ["j1", "j1_2ma", "j1_2b2", "j2", "j2_2ma", "j2_2mf", "j2_2b2", "j3", "j3_2mf", "j3_2b2",
                 "thesis_baseline"]
@@ -32,6 +35,7 @@ class Reproduction:
     directories: dict[str, Path] = field(default_factory=dict)
     rows: list[dict] = field(default_factory=list)
     complete: bool = False
+    written: bool = False  # into out_dir; not if interrupted where an earlier run finished more
     tables: dict[str, str] = field(default_factory=dict)  # title -> markdown
 
 
@@ -39,16 +43,15 @@ def slug(name: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in name.lower()).strip("_")
 
 
-def _solve_all(todo: list[tuple], out: Path, fmu_dir, monitor: Monitor, rep: Reproduction) -> bool:
-    """Solve (or, with a strategy, evaluate) each (problem, strategy) in turn."""
+def _solve_all(todo: list[tuple], staging: Path, fmu_dir, monitor: Monitor, rep: Reproduction) -> bool:
+    """Solve (or, with a strategy, evaluate) each (problem, strategy) in turn, into `staging`."""
     for k, (problem, strategy) in enumerate(todo, start=1):
         if monitor.cancelled:
             return False
         monitor.note(f"[{k}/{len(todo)}] {problem.name}: {'solving' if strategy is None else 'evaluating'}")
-        directory = out / slug(problem.name)
-        solution, data, _ = solve_to(problem, directory, fmu_dir, monitor, strategy=strategy)
+        solution, data, _ = solve_to(problem, staging / slug(problem.name), fmu_dir, monitor, strategy=strategy)
         rep.results[problem.name] = data
-        rep.directories[problem.name] = directory
+        rep.directories[problem.name] = rep.out_dir / slug(problem.name)
         verdict = data.get("certificate", {}).get("verdict", "not checked")
         monitor.note(f"[{k}/{len(todo)}] {problem.name}: J = {solution.objective:.8g}, {solution.status}, "
                      f"{solution.solver['wall_time']:.2f} s, necessary conditions {verdict}")
@@ -204,14 +207,42 @@ def _reproduce(name: str, title: str, todo: list, rows, markdown, findings, out_
                monitor: Monitor | None) -> Reproduction:
     monitor = monitor or Monitor()
     rep = Reproduction(name, Path(out_dir))
-    rep.complete = _solve_all(todo, rep.out_dir, fmu_dir, monitor, rep)
-    rep.rows = rows(rep.results)
-    rep.tables[title] = markdown(rep.rows)
-    _write_summary(rep, findings(rep.rows))
+    staging = rep.out_dir / f".{name}{PARTIAL}"
+    shutil.rmtree(staging, ignore_errors=True)  # left by a killed run
+    try:
+        rep.complete = _solve_all(todo, staging, fmu_dir, monitor, rep)
+        rep.rows = rows(rep.results)
+        rep.tables[title] = markdown(rep.rows)
+        _write_summary(rep, findings(rep.rows), staging)
+        rep.written = rep.complete or len(rep.results) >= _finished_before(rep)
+        if rep.written:
+            _move_into(staging, rep.out_dir)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return rep
 
 
-def _write_summary(rep: Reproduction, findings: list[str]):
+def _finished_before(rep: Reproduction) -> float:
+    """How many problems the reproduction already in out_dir finished (all of them: inf)."""
+    try:
+        summary = json.loads((rep.out_dir / f"{rep.name}_summary.json").read_text(encoding="utf-8"))
+        return float("inf") if summary["complete"] is True else len(summary["results"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
+def _move_into(staging: Path, out: Path):
+    """Replace the entries of `out` by the staged ones of the same names: the problem
+    directories first, then the summaries that refer to them."""
+    for entry in sorted(staging.iterdir(), key=lambda p: p.is_file()):
+        target = out / entry.name
+        if entry.is_dir() and target.is_dir():
+            earlier = staging / f".{entry.name}.earlier"
+            target.rename(earlier)
+        entry.replace(target)
+
+
+def _write_summary(rep: Reproduction, findings: list[str], directory: Path):
     text = f"# Reproduction: {rep.name}\n\n"
     if not rep.complete:
         text += "**Interrupted: the tables cover the problems finished before the interruption.**\n\n"
@@ -220,11 +251,6 @@ def _write_summary(rep: Reproduction, findings: list[str]):
     if findings:
         text += "## Findings\n\n" + "".join(f"- {f}\n" for f in findings)
     rep.tables["findings"] = "\n".join(findings)
-    write_atomic(rep.out_dir / f"{rep.name}_summary.md", text)
-    write_atomic(rep.out_dir / f"{rep.name}_summary.json",
-                 json.dumps({"complete": rep.complete, "rows": rep.rows, "findings": findings,
-                             "results": {k: str(v / "result.json") for k, v in rep.directories.items()}},
-                            indent=1, default=float))
     buffer = io.StringIO()
     if rep.rows:
         writer = csv.writer(buffer)
@@ -232,4 +258,7 @@ def _write_summary(rep: Reproduction, findings: list[str]):
         writer.writerow(keys)
         for row in rep.rows:
             writer.writerow([row.get(k) for k in keys])
-    write_atomic(rep.out_dir / f"{rep.name}_summary.csv", buffer.getvalue())
+    summary = {"complete": rep.complete, "rows": rep.rows, "findings": findings,
+               "results": {k: str(v / "result.json") for k, v in rep.directories.items()}}
+    write_files(directory, {f"{rep.name}_summary.md": text, f"{rep.name}_summary.csv": buffer.getvalue(),
+                            f"{rep.name}_summary.json": json.dumps(summary, indent=1, default=float)})

@@ -1,6 +1,7 @@
 """Result files: DIR/result.json (everything about a solve) and DIR/trajectory.csv.
 
-Files are written to a temporary name and renamed, so a failed run never leaves half a file.
+A result directory is written as a whole or not at all (write_files), and the places a
+command will write to are checked before it does any work (check_directory, check_file).
 Non-finite numbers are written as null: JSON has no NaN.
 """
 from __future__ import annotations
@@ -9,8 +10,11 @@ import csv
 import io
 import json
 import math
+import os
 import platform
+import shutil
 import sys
+import tempfile
 from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
@@ -27,6 +31,10 @@ REQUIRED = ("format", "problem", "objective", "final_state", "trajectory", "solv
 
 class ResultError(ValueError):
     """A result file that cannot be used: unreadable, incomplete, or inconsistent."""
+
+
+class DestinationError(ValueError):
+    """A place a command cannot write its output to, found before any work is done."""
 
 
 def versions() -> dict[str, str]:
@@ -87,19 +95,97 @@ def solution_to_dict(solution: Solution, command: str | None = None) -> dict:
     return _plain(data)
 
 
+PARTIAL = ".partial"
+
+
 def write_atomic(path: Path, text: str):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(path.name + ".partial")
-    partial.write_text(text, encoding="utf-8")
-    partial.replace(path)
+    """Write one file as a whole or not at all (see write_files)."""
+    path = Path(path)
+    write_files(path.parent, {path.name: text})
+
+
+def write_files(directory: Path, files: dict[str, str]):
+    """Write a set of files (name -> text) into `directory` as a whole or not at all.
+
+    A new directory is written complete under a temporary name beside it, then renamed. In an
+    existing one, each file is first written in full (and flushed to the disk) to NAME.partial;
+    only when all of them are there are they renamed into place, in the given order. So a full
+    disk or any other failure leaves the earlier files as they were, and no partial file;
+    partial files a killed run left behind are removed first."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        directory.parent.mkdir(parents=True, exist_ok=True)
+        staging = directory.with_name(f".{directory.name}{PARTIAL}")
+        shutil.rmtree(staging, ignore_errors=True)
+        staging.mkdir()
+        try:
+            for name, text in files.items():
+                _write_flushed(staging / name, text, directory / name)
+            staging.rename(directory)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        return
+    partials = {name: directory / (name + PARTIAL) for name in files}
+    try:
+        for name, text in files.items():
+            _write_flushed(partials[name], text, directory / name)
+        for name, partial in partials.items():
+            partial.replace(directory / name)
+    finally:
+        for partial in partials.values():
+            partial.unlink(missing_ok=True)
+
+
+def _write_flushed(path: Path, text: str, target: Path):
+    try:
+        with open(path, "w", encoding="utf-8") as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+    except OSError as exc:  # name the file the user asked for, not its temporary name
+        raise OSError(exc.errno, exc.strerror, str(target)) from None
+
+
+def check_directory(path: Path, label: str):
+    """DestinationError unless files can be written into the directory `path` (made if need be);
+    `label` names the place in the message (e.g. "--out out/j1")."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise DestinationError(f"{label}: is a file, expected a directory")
+    _check_can_create(path, label)
+
+
+def check_file(path: Path, label: str):
+    """DestinationError unless the file `path` can be written, or replaced."""
+    path = Path(path)
+    if path.is_dir():
+        raise DestinationError(f"{label}: is a directory, expected a file name")
+    if path.exists() and (not path.stat().st_mode & 0o222 or not os.access(path, os.W_OK)):
+        raise DestinationError(f"{label}: the file is read-only")
+    _check_can_create(path.parent, label)
+
+
+def _check_can_create(directory: Path, label: str):
+    """Create a file in `directory`, or in its nearest existing ancestor (where the writers will
+    create it): permissions alone do not tell, e.g. for root or in /proc."""
+    absolute = directory.absolute()
+    existing = next(p for p in [absolute, *absolute.parents] if p.exists())
+    if not existing.is_dir():
+        raise DestinationError(f"{label}: {existing} is a file, not a directory")
+    try:
+        handle, probe = tempfile.mkstemp(dir=existing, prefix=".fatigue-opt-probe-")
+    except OSError as exc:
+        raise DestinationError(f"{label}: cannot create files in {existing} ({exc.strerror})") from None
+    os.close(handle)
+    os.unlink(probe)
 
 
 def write_result(data: dict, directory: Path) -> Path:
+    """DIR/result.json and DIR/trajectory.csv, as a whole or not at all."""
     directory = Path(directory)
-    path = directory / "result.json"
-    write_atomic(path, json.dumps(data, indent=1, allow_nan=False))
-    write_atomic(directory / "trajectory.csv", trajectory_csv(data))
-    return path
+    write_files(directory, {"trajectory.csv": trajectory_csv(data),
+                            "result.json": json.dumps(data, indent=1, allow_nan=False)})
+    return directory / "result.json"
 
 
 def trajectory_csv(data: dict) -> str:
