@@ -12,6 +12,7 @@ import errno
 import io
 import json
 import os
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -44,6 +45,19 @@ def snapshot(directory: Path) -> dict[str, bytes]:
     return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
 
 
+def proc_refusal() -> str:
+    """What the system says to creating a file in /proc, even for root."""
+    if not Path("/proc/self").is_dir():
+        pytest.skip("no /proc")
+    try:
+        handle, path = tempfile.mkstemp(dir="/proc")
+    except OSError as exc:
+        return exc.strerror
+    os.close(handle)
+    os.unlink(path)
+    pytest.skip("/proc takes files here")
+
+
 def one_error_line(capsys) -> str:
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
@@ -54,7 +68,12 @@ def one_error_line(capsys) -> str:
 def solves(monkeypatch):
     """The problems solved: a destination check must come before any of them."""
     solved, solve = [], tools.api.solve
-    monkeypatch.setattr(tools.api, "solve", lambda problem, *a, **kw: solved.append(problem) or solve(problem, *a, **kw))
+
+    def recording(problem, *args, **kw):
+        solved.append(problem)
+        return solve(problem, *args, **kw)
+
+    monkeypatch.setattr(tools.api, "solve", recording)
     return solved
 
 
@@ -65,15 +84,15 @@ def solves(monkeypatch):
 @pytest.mark.parametrize("option,place,expected", [
     ("--out", "FILE", "--out {FILE}: is a file, expected a directory"),
     ("--out", "FILE/sub", "--out {FILE}/sub: {FILE} is a file, not a directory"),
-    ("--out", "/proc/fatigue-opt-out", "--out /proc/fatigue-opt-out: cannot create files in /proc (No such file or directory)"),
+    ("--out", "/proc/fatigue-opt-out", "--out /proc/fatigue-opt-out: cannot create files in /proc ({PROC})"),
     ("--report", "DIR", "--report {DIR}: is a directory, expected a file name"),
     ("--report", "FILE/report.pdf", "--report {FILE}/report.pdf: {FILE} is a file, not a directory"),
 ])
 def test_solve_refuses_a_destination_it_cannot_write_before_solving(fmu_dir, tmp_path, capsys, solves, option,
                                                                     place, expected):
-    if place.startswith("/proc") and not Path("/proc/self").is_dir():
-        pytest.skip("no /proc")
     names = {"FILE": str(tmp_path / "a_file"), "DIR": str(tmp_path / "a_dir")}
+    if place.startswith("/proc"):
+        names["PROC"] = proc_refusal()
     Path(names["FILE"]).write_text("not a directory")
     Path(names["DIR"]).mkdir()
     place = place.replace("FILE", names["FILE"]).replace("DIR", names["DIR"])
@@ -91,9 +110,10 @@ def test_reproduce_and_demo_check_their_destinations_before_solving(fmu_dir, tmp
     assert main(["--fmu-dir", str(fmu_dir), "reproduce", "bakir", "--out", str(a_file)]) == EXIT_BAD_INPUT
     assert one_error_line(capsys) == f"error: --out {a_file}: is a file, expected a directory"
     (tmp_path / "demo").mkdir()
-    (tmp_path / "demo" / "bakir_report.pdf").mkdir()  # the second reproduction's report
+    (tmp_path / "demo" / "bakir_report.pdf").mkdir()  # the second reproduction's report, checked first
     assert main(["--fmu-dir", str(fmu_dir), "demo", "--out", str(tmp_path / "demo")]) == EXIT_BAD_INPUT
-    assert one_error_line(capsys) == f"error: --report {tmp_path}/demo/bakir_report.pdf: is a directory, expected a file name"
+    report = tmp_path / "demo" / "bakir_report.pdf"
+    assert one_error_line(capsys) == f"error: --report {report}: is a directory, expected a file name"
     assert solves == []
 
 
@@ -259,3 +279,34 @@ def test_an_interrupted_reproduction_keeps_what_it_finished(fmu_dir, tmp_path, m
     summary = json.loads((out / "thesis_summary.json").read_text())
     assert summary["complete"] and len(summary["rows"]) == 3
     assert not [p for p in out.rglob("*") if p.name.startswith(".")]
+
+
+def test_ctrl_c_in_a_second_reproduction_keeps_the_complete_one(fmu_dir, thesis_run, tmp_path):
+    """The case as a user meets it: a complete thesis reproduction with its report, then a
+    second `fatigue-opt reproduce thesis` into it, stopped by Ctrl-C after its first problem."""
+    import shutil
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tools.report import write_reproduction_report
+
+    out = tmp_path / "thesis"
+    shutil.copytree(thesis_run.out_dir, out)
+    write_reproduction_report(thesis_run, out / "thesis.pdf")
+    before = snapshot(out)
+    assert len(json.loads(before["thesis_summary.json"])["rows"]) == 11
+    process = subprocess.Popen([sys.executable, "-m", "tools.cli", "--fmu-dir", str(fmu_dir), "reproduce", "thesis",
+                                "--out", str(out), "--report", str(out / "thesis.pdf")],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    for line in process.stdout:
+        if line.startswith("[1/11] J1: J ="):
+            break
+        assert time.monotonic() < deadline
+    process.send_signal(signal.SIGINT)
+    rest, err = process.communicate(timeout=120)
+    assert process.returncode == EXIT_INTERRUPTED, err
+    assert snapshot(out) == before
+    assert "Traceback" not in err and f"interrupted: {out} keeps its earlier reproduction" in rest

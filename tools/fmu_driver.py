@@ -131,7 +131,11 @@ class FmuInstance:
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self._callbacks))
-        self._call(lambda: self.fmu.instantiate(callbacks=self._callbacks))
+        try:
+            self._call(lambda: self.fmu.instantiate(callbacks=self._callbacks))
+        except FmuError:
+            _MESSAGES.pop(self._environment, None)
+            raise
         self.c = self.fmu.component
         self._raw = _raw_functions(self.fmu.dll)
         self.tolerance, self.stop_time, self.parameters = tolerance, stop_time, dict(parameters)
