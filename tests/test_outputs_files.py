@@ -310,3 +310,16 @@ def test_ctrl_c_in_a_second_reproduction_keeps_the_complete_one(fmu_dir, thesis_
     assert process.returncode == EXIT_INTERRUPTED, err
     assert snapshot(out) == before
     assert "Traceback" not in err and f"interrupted: {out} keeps its earlier reproduction" in rest
+
+
+def test_a_report_removes_the_partial_files_of_killed_writers(fmu_dir, tmp_path):
+    report = tmp_path / "report.pdf"
+    killed = tmp_path / ".report.pdf.999999999.partial"  # no such process
+    killed.write_bytes(b"%PDF-1.4 half a report")
+    running = tmp_path / f".report.pdf.{os.getppid()}.partial"  # a writer still at work
+    running.write_bytes(b"%PDF-1.4 being written")
+    argv = ["--fmu-dir", str(fmu_dir), "solve", str(small_problem(tmp_path)), "--out", str(tmp_path / "out"),
+            "--report", str(report)]
+    assert main(argv) == EXIT_OK
+    assert len(PdfReader(str(report)).pages) >= 2
+    assert not killed.exists() and running.exists()

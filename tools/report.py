@@ -5,6 +5,7 @@ failed run leaves no report and keeps an earlier one intact.
 """
 from __future__ import annotations
 
+import glob
 import html
 import io
 import os
@@ -265,6 +266,7 @@ def _build(path: Path, title: str, flow: list):
     _fonts()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_partials(path)
     partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
     try:
         doc = SimpleDocTemplate(str(partial), pagesize=A4, leftMargin=2 * cm, rightMargin=2 * cm, topMargin=1.8 * cm,
@@ -275,6 +277,24 @@ def _build(path: Path, title: str, flow: list):
     finally:
         if partial.exists():
             partial.unlink()
+
+
+def _remove_stale_partials(path: Path):
+    """Remove the partial files of `path` left by writers that were killed (their process is gone)."""
+    for partial in path.parent.glob(f".{glob.escape(path.name)}.*.partial"):
+        pid = partial.name[len(path.name) + 2:-len(".partial")]
+        if pid.isdigit() and not _running(int(pid)):
+            partial.unlink(missing_ok=True)
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)  # signal 0: only asks whether the process exists
+    except (ProcessLookupError, OverflowError):
+        return False
+    except PermissionError:  # another user's
+        return True
+    return True
 
 
 def _title_block(title: str, model: str) -> list:
