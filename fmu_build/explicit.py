@@ -106,9 +106,26 @@ def make_explicit(flat: FlatModel) -> ExplicitModel:
     used = ca.vertcat(dx, z, x0, calc, tau, *[c.expr for c in parameter_checks + state_checks])
     constants = [v for v in free if not ca.depends_on(used, v.sym)]
     parameters = [v for v in free if v not in constants]
+    _structural_bounds(variables, constants)
     p = _col([v.sym for v in parameters])
     return ExplicitModel(flat, parameters, constants, bound, inputs, states, exposed,
                          t, x, u, p, r, dx, z, calc, x0, x0_exact, tau, parameter_checks, state_checks)
+
+
+def _structural_bounds(variables: list[Variable], constants: list[Variable]):
+    """Bounds such as max=nMax become numbers: structural parameters are fixed when the FMU is built.
+
+    A bound that depends on a settable parameter stays undeclared; the model's asserts check it."""
+    syms = ca.vertcat(*[c.sym for c in constants]) if constants else ca.SX(0, 1)
+    values = ca.vertcat(*[c.start for c in constants]) if constants else ca.SX(0, 1)
+    for v in variables:
+        for attribute in ("min", "max"):
+            expr = getattr(v, f"{attribute}_expr")
+            if expr is None:
+                continue
+            number = ca.substitute(expr, syms, values) if constants else expr
+            if number.is_constant():
+                setattr(v, attribute, float(ca.evalf(number)))
 
 
 def _col(items) -> ca.SX:
@@ -241,3 +258,34 @@ def _lift_time_relations(flat: FlatModel, t: ca.SX, xu: ca.SX, p: ca.SX, exprs: 
         else:
             raise ModelError(f"unsupported operation (CasADi op {op}) in the equations", flat.file)
     return ca.vertcat(*out) if out else ca.SX(0, 1), _col(r_syms), _col(taus)
+
+
+def parameter_events(model: ExplicitModel) -> list[list[int]]:
+    """For each parameter, the time events after which the state equations use it.
+
+    A pulse's time and amplitude enter dx only once its event has happened (relation r_j = 1):
+    they are part of the trajectory from then on, and the runtime refuses to change them later.
+    Each relation is switched on alone; a tunable parameter the equations use only with several
+    relations on counts as belonging to all of them. Fixed parameters and those used from the
+    start (all relations off) belong to none."""
+    nr, n_p = model.r.numel(), model.p.numel()
+    events: list[list[int]] = [[] for _ in range(n_p)]
+    if nr == 0 or n_p == 0:
+        return events
+    f = ca.Function("dx", [model.t, model.x, model.u, model.p, model.r], [model.dx])
+
+    def used(relations) -> set[int]:
+        dx = f(model.t, model.x, model.u, model.p, ca.SX(ca.DM(relations)))
+        return set(ca.jacobian(dx, model.p).sparsity().get_col())
+
+    tunable = {k for k, v in enumerate(model.parameters) if v.tunable}
+    from_start = used(np.zeros(nr))
+    for j in range(nr):
+        on = np.zeros(nr)
+        on[j] = 1.0
+        for k in used(on) - from_start:
+            events[k].append(j)
+    for k in (used(np.ones(nr)) - from_start) & tunable:
+        if not events[k]:
+            events[k] = list(range(nr))
+    return [e if k in tunable else [] for k, e in enumerate(events)]

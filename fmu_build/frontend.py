@@ -48,6 +48,10 @@ class Variable:
     tunable: bool
     sym: ca.SX
     der_sym: ca.SX | None = None
+    # a min/max written as an expression of parameters (max=nMax); explicit.py makes it a
+    # number where those parameters are structural
+    min_expr: ca.SX | None = None
+    max_expr: ca.SX | None = None
 
 
 @dataclass
@@ -372,6 +376,11 @@ class _ScalarBuilder:
         for var, scalars in self._pymoca_vars:
             n = len(scalars)
             role = scalars[0].role
+            for attribute in ("min", "max"):
+                bound = getattr(var, attribute)
+                if isinstance(bound, ca.MX) and not bound.is_constant():
+                    for s, value in zip(scalars, convert(bound, n)):
+                        setattr(s, f"{attribute}_expr", value)
             if role == "parameter":
                 raw = var.value
             elif role in ("state", "input"):

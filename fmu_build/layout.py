@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 
 from .explicit import ExplicitModel
+from .units import derivative_unit
 
 
 @dataclass
@@ -96,7 +97,7 @@ def make_layout(model: ExplicitModel, identifier: str) -> Layout:
     for i, x in enumerate(model.states):
         add(name=f"der({x.name})", kind="derivative", index=i, integer=False, causality="local",
             variability="continuous", initial="calculated", start=None,
-            description=f"Time derivative of {x.name}", unit=_derivative_unit(x.unit),
+            description=f"Time derivative of {x.name}", unit=derivative_unit(x.unit, f" of {x.name}"),
             derivative_of=state_vrs[i])
     for i, z in enumerate(model.algebraics):
         add(name=z.name, kind="algebraic", index=i, integer=False, causality="output" if z.output else "local",
@@ -104,14 +105,6 @@ def make_layout(model: ExplicitModel, identifier: str) -> Layout:
             min=z.min, max=z.max)
     _add_dependencies(model, variables)
     return Layout(model, identifier, variables)
-
-
-def _derivative_unit(unit: str | None) -> str | None:
-    if not unit or unit == "1":
-        return "1/s" if unit else None
-    if unit.endswith(".s"):
-        return unit[:-2]
-    return f"{unit}/s" if "/" not in unit else None
 
 
 def _add_dependencies(model: ExplicitModel, variables: list[FmiVariable]):

@@ -76,3 +76,34 @@ def _product(text: str) -> tuple[float, dict[str, int]]:
         for k, v in e.items():
             exponents[k] = exponents.get(k, 0) + v * power
     return factor, exponents
+
+
+def derivative_unit(unit: str | None, where: str = "") -> str | None:
+    """The unit of the time derivative of a quantity in `unit`: "N/s" -> "N/s2", "%.s" -> "%",
+    "s" -> "1", "1" -> "1/s". Written in the quantity's own symbols, which parse_unit reads."""
+    if not unit:
+        return None
+    parse_unit(unit, where)  # an unknown symbol is reported with the variable
+    source = unit.strip()
+    powers: dict[str, int] = {}
+    numerator, _, denominator = source.partition("/")
+    denominator = denominator.strip()
+    if denominator.startswith("(") and denominator.endswith(")"):
+        denominator = denominator[1:-1]
+    for text, sign in ((numerator, 1), (denominator, -1)):
+        for part in text.strip().split(".") if text.strip() else []:
+            match = _FACTOR.match(part.strip())
+            if match.group(1) != "1":
+                symbol = match.group(1)
+                powers[symbol] = powers.get(symbol, 0) + sign * int(match.group(2) or 1)
+    powers["s"] = powers.get("s", 0) - 1
+
+    def product(items) -> str:
+        return ".".join(s if p == 1 else f"{s}{p}" for s, p in items)
+
+    up = [(s, p) for s, p in powers.items() if p > 0]
+    down = [(s, -p) for s, p in powers.items() if p < 0]
+    text = product(up) or "1"
+    if down:
+        text += "/" + (product(down) if len(down) == 1 else f"({product(down)})")
+    return text

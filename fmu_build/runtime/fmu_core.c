@@ -1,16 +1,12 @@
 /* Generic FMI runtime, see fmu_core.h. */
 #include "fmu_core.h"
 
-#include <float.h>
 #include <math.h>
 #include <stdarg.h>
-#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#define MAX_STEPS_PER_CALL 1000000L
-#define DRIFT_TOLERANCE 1e-9 /* relative: a communication point this close counts as equal */
 
 /* ------------------------------------------------------------------------------------- */
 /* logging and errors */
@@ -50,7 +46,7 @@ Status core_fail(Instance *inst, Status status, const char *fmt, ...) {
     return status;
 }
 
-static const char *mode_name(Mode mode) {
+const char *core_mode_name(Mode mode) {
     switch (mode) {
     case M_INSTANTIATED: return "Instantiated";
     case M_INIT: return "Initialization Mode";
@@ -69,7 +65,7 @@ int core_refuse(Instance *inst, const char *function, int allowed) {
         core_log(inst, ST_FATAL, "logStatusFatal", "%s: not allowed, the instance had a fatal error", function);
         return 1;
     }
-    core_fail(inst, ST_ERROR, "%s: not allowed in %s", function, mode_name(inst->mode));
+    core_fail(inst, ST_ERROR, "%s: not allowed in %s", function, core_mode_name(inst->mode));
     return 1;
 }
 
@@ -82,8 +78,8 @@ int core_null(Instance *inst, const char *function, const void *pointer, const c
 /* ------------------------------------------------------------------------------------- */
 /* CasADi calls */
 
-static int call(Instance *inst, const CasadiFunction *f, const double *const *in, int n_in,
-                double *const *out, int n_out) {
+int core_call(Instance *inst, const CasadiFunction *f, const double *const *in, int n_in, double *const *out,
+              int n_out) {
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
     int i;
     f->work(&sz_arg, &sz_res, &sz_iw, &sz_w);
@@ -92,31 +88,31 @@ static int call(Instance *inst, const CasadiFunction *f, const double *const *in
     return f->eval(inst->arg, inst->res, inst->iw, inst->w, 0);
 }
 
-static void eval_ode(Instance *inst, double t, const double *x, double *dx) {
+void core_eval_ode(Instance *inst, double t, const double *x, double *dx) {
     const double *in[5] = {&t, x, inst->u, inst->p, inst->r};
     double *out[1] = {dx};
-    call(inst, &inst->m->ode, in, 5, out, 1);
+    core_call(inst, &inst->m->ode, in, 5, out, 1);
 }
 
 static void ensure_derived(Instance *inst) {
     const double *in[5];
     double *out[1];
     if (inst->derived_valid) return;
-    eval_ode(inst, inst->time, inst->x, inst->dx);
+    core_eval_ode(inst, inst->time, inst->x, inst->dx);
     in[0] = &inst->time; in[1] = inst->x; in[2] = inst->u; in[3] = inst->p; in[4] = inst->r;
     out[0] = inst->z;
-    call(inst, &inst->m->alg, in, 5, out, 1);
+    core_call(inst, &inst->m->alg, in, 5, out, 1);
     inst->derived_valid = 1;
 }
 
-static void update_relations(Instance *inst) {
+void core_update_relations(Instance *inst) {
     int j;
     for (j = 0; j < inst->m->nr; j++) inst->r[j] = inst->time >= inst->tau[j] ? 1.0 : 0.0;
     inst->derived_valid = 0;
     inst->k1_valid = 0;
 }
 
-static double next_event_after(const Instance *inst, double t) {
+double core_next_event_after(const Instance *inst, double t) {
     double next = HUGE_VAL;
     int j;
     for (j = 0; j < inst->m->nr; j++)
@@ -124,7 +120,7 @@ static double next_event_after(const Instance *inst, double t) {
     return next;
 }
 
-static Status check_bounds(Instance *inst, const VariableInfo *v, double value) {
+Status core_check_bounds(Instance *inst, const VariableInfo *v, double value) {
     if (value < v->min)
         return core_fail(inst, ST_ERROR, "%s = %.16g is below its minimum %.16g", v->name, value, v->min);
     if (value > v->max)
@@ -138,21 +134,25 @@ static Status refresh_parameters(Instance *inst) {
     const double *in[1] = {inst->p};
     double *out[1];
     int i, nc = m->n_parameter_checks;
-    double *ok = inst->tau + m->nr; /* scratch: as long as the checks */
+    double *ok = inst->check_ok;
     if (!inst->parameters_dirty) return ST_OK;
     out[0] = inst->q;
-    call(inst, &m->calc, in, 1, out, 1);
+    core_call(inst, &m->calc, in, 1, out, 1);
     out[0] = inst->tau;
-    call(inst, &m->events, in, 1, out, 1);
+    core_call(inst, &m->events, in, 1, out, 1);
     for (i = 0; i < m->nr; i++)
         if (!isfinite(inst->tau[i]))
             return core_fail(inst, ST_ERROR, "event time %d is not finite", i + 1);
-    for (i = 0; i < m->nvars; i++)
-        if (m->vars[i].kind == VK_CALCULATED && check_bounds(inst, &m->vars[i], inst->q[m->vars[i].index]) != ST_OK)
-            return ST_ERROR;
+    for (i = 0; i < m->nvars; i++) {
+        const VariableInfo *v = &m->vars[i];
+        if (v->kind != VK_CALCULATED) continue;
+        if (!isfinite(inst->q[v->index]))
+            return core_fail(inst, ST_ERROR, "the calculated parameter %s = %g is not finite", v->name, inst->q[v->index]);
+        if (core_check_bounds(inst, v, inst->q[v->index]) != ST_OK) return ST_ERROR;
+    }
     if (nc > 0) {
         out[0] = ok;
-        call(inst, &m->parameter_checks, in, 1, out, 1);
+        core_call(inst, &m->parameter_checks, in, 1, out, 1);
         for (i = 0; i < nc; i++)
             if (ok[i] == 0.0)
                 return core_fail(inst, ST_ERROR, "assertion failed: %s (%s)", m->check_messages[i], m->check_names[i]);
@@ -163,14 +163,14 @@ static Status refresh_parameters(Instance *inst) {
     return ST_OK;
 }
 
-static Status check_states(Instance *inst) {
+Status core_check_states(Instance *inst) {
     const ModelInfo *m = inst->m;
     const double *in[5] = {&inst->time, inst->x, inst->u, inst->p, inst->r};
-    double *ok = inst->tau + m->nr + m->n_parameter_checks;
+    double *ok = inst->check_ok + m->n_parameter_checks;
     double *out[1] = {ok};
     int i;
     if (m->n_state_checks == 0) return ST_OK;
-    call(inst, &m->state_checks, in, 5, out, 1);
+    core_call(inst, &m->state_checks, in, 5, out, 1);
     for (i = 0; i < m->n_state_checks; i++)
         if (ok[i] == 0.0)
             return core_fail(inst, ST_ERROR, "assertion failed at t = %.16g: %s (%s)", inst->time,
@@ -185,7 +185,7 @@ static void calculated_starts(Instance *inst) {
     double *x0 = inst->x_new;
     double *out[1] = {x0};
     int i;
-    call(inst, &m->x0, in, 1, out, 1);
+    core_call(inst, &m->x0, in, 1, out, 1);
     for (i = 0; i < m->nx; i++)
         if (!m->x0_exact[i]) inst->x[i] = x0[i];
 }
@@ -244,13 +244,15 @@ void core_reset_values(Instance *inst) {
     inst->h = 0.0;
     inst->k1_valid = 0;
     inst->n_steps = inst->n_rejected = 0;
+    inst->stiff_steps = inst->nonstiff_steps = 0;
 }
 
 Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
                            const char *resource_dir, LogSink sink, void *log_context, int logging_on) {
     Instance *inst = (Instance *)calloc(1, sizeof(Instance));
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
-    size_t n, nx = (size_t)m->nx;
+    size_t n, nx = (size_t)m->nx, n_checks = (size_t)(m->n_parameter_checks + m->n_state_checks);
+    size_t n_seeds = 2 * (nx + (size_t)m->nu + nx + (size_t)m->nz);
     int i;
     if (!inst) return NULL;
     inst->m = m;
@@ -260,11 +262,10 @@ Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
     inst->logging_on = logging_on;
     inst->name = copy_string(name ? name : "");
     inst->resource_dir = copy_string(resource_dir);
-    /* segments, then scratch for checks and derivative seeds */
+    /* the segments, then the scratch areas */
     n = 1 + nx + (size_t)m->nu + (size_t)m->np + (size_t)m->nq + (size_t)m->nz + nx + 2 * (size_t)m->nr;
     inst->n_data = n;
-    n += (size_t)(m->n_parameter_checks + m->n_state_checks) + 2 * (nx + (size_t)m->nu + nx + (size_t)m->nz);
-    n += (DOPRI_STAGES + 2) * nx;
+    n += n_checks + n_seeds + (size_t)m->np + (size_t)m->nr + (DOPRI_STAGES + 2) * nx;
     inst->data = (double *)calloc(n + 1, sizeof(double));
     max_work(m, &sz_arg, &sz_res, &sz_iw, &sz_w);
     inst->arg = (const double **)calloc((size_t)sz_arg + 1, sizeof(double *));
@@ -284,8 +285,11 @@ Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
     inst->dx = inst->z + m->nz;
     inst->r = inst->dx + nx;
     inst->tau = inst->r + m->nr;
-    /* after tau: check results, derivative seeds (see core_directional_derivative) */
-    inst->k[0] = inst->data + n - (DOPRI_STAGES + 2) * nx;
+    inst->check_ok = inst->tau + m->nr;
+    inst->seeds = inst->check_ok + n_checks;
+    inst->p_trial = inst->seeds + n_seeds;
+    inst->tau_trial = inst->p_trial + m->np;
+    inst->k[0] = inst->tau_trial + m->nr;
     for (i = 1; i < DOPRI_STAGES; i++) inst->k[i] = inst->k[i - 1] + nx;
     inst->x_stage = inst->k[DOPRI_STAGES - 1] + nx;
     inst->x_new = inst->x_stage + nx;
@@ -327,14 +331,14 @@ Status core_setup(Instance *inst, int tolerance_defined, double tolerance, doubl
 }
 
 /* In Initialization Mode the calculated starts follow the parameters. */
-static Status ensure_parameters(Instance *inst) {
+Status core_ensure_parameters(Instance *inst) {
     Status s;
     int was_dirty = inst->parameters_dirty;
     if (!was_dirty) return ST_OK;
     s = refresh_parameters(inst);
     if (s != ST_OK) return s;
     if (inst->mode == M_INIT) calculated_starts(inst);
-    if (inst->mode != M_CONTINUOUS) update_relations(inst);
+    if (inst->mode != M_CONTINUOUS) core_update_relations(inst);
     return ST_OK;
 }
 
@@ -342,19 +346,19 @@ Status core_enter_initialization(Instance *inst) {
     inst->mode = M_INIT;
     inst->time = inst->start_time;
     inst->parameters_dirty = 1;
-    return ensure_parameters(inst);
+    return core_ensure_parameters(inst);
 }
 
 Status core_exit_initialization(Instance *inst) {
-    Status s = ensure_parameters(inst);
+    Status s = core_ensure_parameters(inst);
     int i;
     if (s != ST_OK) return s;
     for (i = 0; i < inst->m->nx; i++)
         if (!isfinite(inst->x[i]))
             return core_fail(inst, ST_ERROR, "start value of %s is not finite", inst->m->vars[inst->m->x_vr[i]].name);
-    s = check_states(inst);
+    s = core_check_states(inst);
     if (s != ST_OK) return s;
-    update_relations(inst);
+    core_update_relations(inst);
     inst->h = 0.0;
     inst->mode = inst->type == FMU_ME ? M_EVENT : M_STEP;
     return ST_OK;
@@ -392,10 +396,20 @@ static double read_value(Instance *inst, const VariableInfo *v) {
 }
 
 static Status prepare_read(Instance *inst) {
-    Status s = ensure_parameters(inst);
+    Status s = core_ensure_parameters(inst);
     if (s != ST_OK) return s;
     ensure_derived(inst);
     return ST_OK;
+}
+
+static const char *kind_name(VariableKind kind) {
+    switch (kind) {
+    case VK_STATE: return "the state";
+    case VK_DERIVATIVE: return "the state derivative";
+    case VK_CALCULATED: return "the calculated parameter";
+    case VK_ALGEBRAIC: return "the variable";
+    default: return "";
+    }
 }
 
 Status core_get_real(Instance *inst, const unsigned *vr, size_t n, double *value) {
@@ -408,6 +422,10 @@ Status core_get_real(Instance *inst, const unsigned *vr, size_t n, double *value
         const VariableInfo *v = lookup(inst, vr[i], "GetReal", 0);
         if (!v) return ST_ERROR;
         value[i] = read_value(inst, v);
+        /* parameters and inputs are finite by the setters: a NaN or inf here is computed */
+        if (!isfinite(value[i]))
+            return core_fail(inst, ST_ERROR, "GetReal: %s %s = %g is not finite at t = %.16g (the model is not "
+                             "defined for these values)", kind_name(v->kind), v->name, value[i], inst->time);
     }
     return ST_OK;
 }
@@ -453,8 +471,55 @@ static int refuse_set(Instance *inst, const VariableInfo *v) {
                   v->kind == VK_CONSTANT ? "constant" : v->kind == VK_CALCULATED ? "calculated parameter" : "computed variable");
         return 1;
     }
-    core_fail(inst, ST_ERROR, "%s cannot be set in %s", v->name, mode_name(mode));
+    core_fail(inst, ST_ERROR, "%s cannot be set in %s", v->name, core_mode_name(mode));
     return 1;
+}
+
+/* The trajectory up to the current time is fixed once it has been computed. A time event
+ * before now (a pulse that fired) is part of it, and so is every parameter the state
+ * equations use only after such an event (its amplitude): refuse a change that would move a
+ * past event, place an event before now, or change such a parameter. A tunable parameter
+ * the equations use from the start acts from now on, as FMI defines. At the start time
+ * nothing has happened yet, and an event exactly at the current time has not acted yet. */
+static Status refuse_past_change(Instance *inst, const unsigned *vr, size_t n, const double *value,
+                                 const int *ivalue, const char *function) {
+    const ModelInfo *m = inst->m;
+    const double t = inst->time;
+    double *p_new = inst->p_trial, *tau_new = inst->tau_trial;
+    const double *in[1] = {p_new};
+    double *out[1] = {tau_new};
+    size_t i;
+    int j, changed = 0;
+    if (!(t > inst->start_time) || m->nr == 0) return ST_OK;
+    memcpy(p_new, inst->p, sizeof(double) * (size_t)m->np);
+    for (i = 0; i < n; i++) {
+        const VariableInfo *v = &m->vars[vr[i]];
+        double x = ivalue ? (double)ivalue[i] : value[i];
+        if (v->kind == VK_PARAMETER && x != inst->p[v->index]) {
+            p_new[v->index] = x;
+            changed = 1;
+        }
+    }
+    if (!changed) return ST_OK;
+    core_call(inst, &m->events, in, 1, out, 1);
+    for (i = 0; i < n; i++) {
+        const VariableInfo *v = &m->vars[vr[i]];
+        int k;
+        if (v->kind != VK_PARAMETER || p_new[v->index] == inst->p[v->index]) continue;
+        for (k = m->event_use_start[v->index]; k < m->event_use_start[v->index + 1]; k++) {
+            j = m->event_use[k];
+            if (inst->tau[j] < t)
+                return core_fail(inst, ST_ERROR, "%s: %s cannot change at t = %.16g: it belongs to the time event at "
+                                 "t = %.16g, which has already happened (only coming pulses can change)", function,
+                                 v->name, t, inst->tau[j]);
+        }
+    }
+    for (j = 0; j < m->nr; j++)
+        if (tau_new[j] != inst->tau[j] && (inst->tau[j] < t || tau_new[j] < t))
+            return core_fail(inst, ST_ERROR, "%s: the values would move a time event from t = %.16g to t = %.16g, "
+                             "but the current time is %.16g: an event before now cannot move, and none can be "
+                             "placed there", function, inst->tau[j], tau_new[j], t);
+    return ST_OK;
 }
 
 static Status set_values(Instance *inst, const unsigned *vr, size_t n, const double *value,
@@ -469,8 +534,9 @@ static Status set_values(Instance *inst, const unsigned *vr, size_t n, const dou
         double x = integer ? (double)ivalue[i] : value[i];
         if (!v || refuse_set(inst, v)) return ST_ERROR;
         if (!isfinite(x)) return core_fail(inst, ST_ERROR, "%s: value %g for %s is not finite", function, x, v->name);
-        if (check_bounds(inst, v, x) != ST_OK) return ST_ERROR;
+        if (core_check_bounds(inst, v, x) != ST_OK) return ST_ERROR;
     }
+    if (refuse_past_change(inst, vr, n, value, ivalue, function) != ST_OK) return ST_ERROR;
     for (i = 0; i < n; i++) {
         const VariableInfo *v = &inst->m->vars[vr[i]];
         double x = integer ? (double)ivalue[i] : value[i];
@@ -559,172 +625,22 @@ Status core_get_nominals(Instance *inst, double *nominals, size_t nx) {
 }
 
 Status core_update_discrete(Instance *inst, int *next_event_defined, double *next_event_time) {
-    Status s = ensure_parameters(inst);
+    Status s = core_ensure_parameters(inst);
     double next;
     if (s != ST_OK) return s;
-    update_relations(inst);
-    next = next_event_after(inst, inst->time);
+    core_update_relations(inst);
+    next = core_next_event_after(inst, inst->time);
     *next_event_defined = isfinite(next) ? 1 : 0;
     *next_event_time = isfinite(next) ? next : 0.0;
     return ST_OK;
 }
 
 Status core_completed_step(Instance *inst) {
-    return check_states(inst);
-}
-
-/* ------------------------------------------------------------------------------------- */
-/* Co-Simulation: Dormand-Prince 5(4) with error control, stopping exactly at time events */
-
-static const double C2 = 1.0 / 5, C3 = 3.0 / 10, C4 = 4.0 / 5, C5 = 8.0 / 9;
-static const double A21 = 1.0 / 5;
-static const double A31 = 3.0 / 40, A32 = 9.0 / 40;
-static const double A41 = 44.0 / 45, A42 = -56.0 / 15, A43 = 32.0 / 9;
-static const double A51 = 19372.0 / 6561, A52 = -25360.0 / 2187, A53 = 64448.0 / 6561, A54 = -212.0 / 729;
-static const double A61 = 9017.0 / 3168, A62 = -355.0 / 33, A63 = 46732.0 / 5247, A64 = 49.0 / 176,
-                    A65 = -5103.0 / 18656;
-static const double B1 = 35.0 / 384, B3 = 500.0 / 1113, B4 = 125.0 / 192, B5 = -2187.0 / 6784, B6 = 11.0 / 84;
-/* B - B_hat: the difference of the 5th- and 4th-order solutions */
-static const double E1 = 71.0 / 57600, E3 = -71.0 / 16695, E4 = 71.0 / 1920, E5 = -17253.0 / 339200,
-                    E6 = 22.0 / 525, E7 = -1.0 / 40;
-
-static double error_norm(const Instance *inst, const double *err, const double *x, const double *x_new) {
-    int i, nx = inst->m->nx;
-    double sum = 0.0, tol = inst->tolerance;
-    for (i = 0; i < nx; i++) {
-        double scale = tol + tol * fmax(fabs(x[i]), fabs(x_new[i]));
-        double e = err[i] / scale;
-        sum += e * e;
-    }
-    return nx ? sqrt(sum / nx) : 0.0;
-}
-
-static int all_finite(const double *v, int n) {
-    int i;
-    for (i = 0; i < n; i++)
-        if (!isfinite(v[i])) return 0;
-    return 1;
-}
-
-/* Hairer's starting step size for an explicit method of order 5. */
-static double initial_step(Instance *inst, double t, double span) {
-    int i, nx = inst->m->nx;
-    double d0 = 0, d1 = 0, d2 = 0, h0, h1, tol = inst->tolerance;
-    double *f0 = inst->k[0], *x1 = inst->x_stage, *f1 = inst->k[1];
-    for (i = 0; i < nx; i++) {
-        double sc = tol + tol * fabs(inst->x[i]);
-        d0 += (inst->x[i] / sc) * (inst->x[i] / sc);
-        d1 += (f0[i] / sc) * (f0[i] / sc);
-    }
-    d0 = sqrt(d0 / (nx ? nx : 1));
-    d1 = sqrt(d1 / (nx ? nx : 1));
-    h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 * span : 0.01 * d0 / d1;
-    if (h0 > span) h0 = span;
-    for (i = 0; i < nx; i++) x1[i] = inst->x[i] + h0 * f0[i];
-    eval_ode(inst, t + h0, x1, f1);
-    for (i = 0; i < nx; i++) {
-        double sc = tol + tol * fabs(inst->x[i]);
-        d2 += ((f1[i] - f0[i]) / sc) * ((f1[i] - f0[i]) / sc);
-    }
-    d2 = sqrt(d2 / (nx ? nx : 1)) / h0;
-    h1 = fmax(d1, d2) <= 1e-15 ? fmax(1e-6 * span, h0 * 1e-3) : pow(0.01 / fmax(d1, d2), 0.2);
-    return fmin(fmin(100.0 * h0, h1), span);
-}
-
-static Status integrate_to(Instance *inst, double target) {
-    const int nx = inst->m->nx;
-    double t = inst->time, *x = inst->x, *xs = inst->x_stage, *xn = inst->x_new;
-    double **k = inst->k;
-    long steps = 0;
-    int i;
-    if (target <= t) return ST_OK;
-    if (nx == 0) {
-        inst->time = target;
-        inst->derived_valid = 0;
-        return ST_OK;
-    }
-    if (!inst->k1_valid) {
-        eval_ode(inst, t, x, k[0]);
-        if (!all_finite(k[0], nx))
-            return core_fail(inst, ST_ERROR, "the state derivatives are not finite at t = %.16g", t);
-        inst->k1_valid = 1;
-        inst->h = initial_step(inst, t, target - t);
-    }
-    while (t < target) {
-        double span = target - t, h = inst->h, err;
-        int last = 0;
-        if (h >= span || t + h >= target) { h = span; last = 1; }
-        if (++steps > MAX_STEPS_PER_CALL)
-            return core_fail(inst, ST_ERROR, "integration stopped at t = %.16g: more than %ld steps", t, MAX_STEPS_PER_CALL);
-        for (i = 0; i < nx; i++) xs[i] = x[i] + h * A21 * k[0][i];
-        eval_ode(inst, t + C2 * h, xs, k[1]);
-        for (i = 0; i < nx; i++) xs[i] = x[i] + h * (A31 * k[0][i] + A32 * k[1][i]);
-        eval_ode(inst, t + C3 * h, xs, k[2]);
-        for (i = 0; i < nx; i++) xs[i] = x[i] + h * (A41 * k[0][i] + A42 * k[1][i] + A43 * k[2][i]);
-        eval_ode(inst, t + C4 * h, xs, k[3]);
-        for (i = 0; i < nx; i++)
-            xs[i] = x[i] + h * (A51 * k[0][i] + A52 * k[1][i] + A53 * k[2][i] + A54 * k[3][i]);
-        eval_ode(inst, t + C5 * h, xs, k[4]);
-        for (i = 0; i < nx; i++)
-            xs[i] = x[i] + h * (A61 * k[0][i] + A62 * k[1][i] + A63 * k[2][i] + A64 * k[3][i] + A65 * k[4][i]);
-        eval_ode(inst, t + h, xs, k[5]);
-        for (i = 0; i < nx; i++)
-            xn[i] = x[i] + h * (B1 * k[0][i] + B3 * k[2][i] + B4 * k[3][i] + B5 * k[4][i] + B6 * k[5][i]);
-        eval_ode(inst, last ? target : t + h, xn, k[6]);
-        for (i = 0; i < nx; i++) /* the error estimate, kept in xs */
-            xs[i] = h * (E1 * k[0][i] + E3 * k[2][i] + E4 * k[3][i] + E5 * k[4][i] + E6 * k[5][i] + E7 * k[6][i]);
-        err = (all_finite(xn, nx) && all_finite(k[6], nx)) ? error_norm(inst, xs, x, xn) : HUGE_VAL;
-        if (err <= 1.0) {
-            double factor = err == 0.0 ? 5.0 : fmin(5.0, fmax(0.2, 0.9 * pow(err, -0.2)));
-            t = last ? target : t + h;
-            memcpy(x, xn, (size_t)nx * sizeof(double));
-            memcpy(k[0], k[6], (size_t)nx * sizeof(double)); /* first same as last */
-            inst->n_steps++;
-            /* a step cut short by the target does not shrink the next one */
-            inst->h = last ? fmax(inst->h, h * factor) : h * factor;
-        } else {
-            inst->n_rejected++;
-            inst->h = h * (isfinite(err) ? fmax(0.1, 0.9 * pow(err, -0.2)) : 0.1);
-            if (inst->h < 16.0 * DBL_EPSILON * fmax(1.0, fabs(t)))
-                return core_fail(inst, ST_ERROR, "integration failed at t = %.16g: the step size became "
-                                 "too small (tolerance %g)", t, inst->tolerance);
-        }
-    }
-    inst->time = target;
-    inst->derived_valid = 0;
-    return ST_OK;
-}
-
-Status core_do_step(Instance *inst, double current_time, double step_size) {
-    double end, slack;
-    Status s;
-    if (!isfinite(current_time) || !isfinite(step_size) || !(step_size > 0.0))
-        return core_fail(inst, ST_ERROR, "DoStep: the communication step size must be finite and positive "
-                         "(got t = %g, h = %g)", current_time, step_size);
-    slack = DRIFT_TOLERANCE * fmax(1.0, fabs(inst->time));
-    if (fabs(current_time - inst->time) > slack)
-        return core_fail(inst, ST_ERROR, "DoStep: the step starts at t = %.16g but the last one ended at "
-                         "t = %.16g", current_time, inst->time);
-    end = current_time + step_size;
-    if (inst->stop_time_defined && end > inst->stop_time + slack)
-        return core_fail(inst, ST_ERROR, "DoStep: t = %.16g is past the stop time %.16g", end, inst->stop_time);
-    if ((s = ensure_parameters(inst)) != ST_OK) return s;
-    while (inst->time < end) {
-        double event = next_event_after(inst, inst->time);
-        double target = event <= end ? event : end;
-        if ((s = integrate_to(inst, target)) != ST_OK) return s;
-        if (target == event) update_relations(inst);
-    }
-    inst->time = end;
-    return check_states(inst);
+    return core_check_states(inst);
 }
 
 /* ------------------------------------------------------------------------------------- */
 /* partial derivatives: knowns are states and inputs */
-
-static double *seed_area(Instance *inst) {
-    return inst->tau + inst->m->nr + inst->m->n_parameter_checks + inst->m->n_state_checks;
-}
 
 static int classify_known(Instance *inst, unsigned vr, const char *function) {
     const VariableInfo *v = lookup(inst, vr, function, 0);
@@ -747,7 +663,7 @@ Status core_directional_derivative(Instance *inst, const unsigned *unknowns, siz
                                    const unsigned *knowns, size_t n_known, const double *seed,
                                    double *sensitivity) {
     const ModelInfo *m = inst->m;
-    double *sx = seed_area(inst), *su = sx + m->nx, *ddx = su + m->nu, *dz = ddx + m->nx;
+    double *sx = inst->seeds, *su = sx + m->nx, *ddx = su + m->nu, *dz = ddx + m->nx;
     const double *in[7];
     double *out[2];
     size_t i;
@@ -757,7 +673,7 @@ Status core_directional_derivative(Instance *inst, const unsigned *unknowns, siz
         (n_known && (core_null(inst, "GetDirectionalDerivative", knowns, "knowns") ||
                      core_null(inst, "GetDirectionalDerivative", seed, "seed"))))
         return ST_ERROR;
-    if ((s = ensure_parameters(inst)) != ST_OK) return s;
+    if ((s = core_ensure_parameters(inst)) != ST_OK) return s;
     memset(sx, 0, sizeof(double) * (size_t)(2 * m->nx + m->nu + m->nz));
     for (i = 0; i < n_known; i++) {
         int kind = classify_known(inst, knowns[i], "GetDirectionalDerivative");
@@ -769,7 +685,7 @@ Status core_directional_derivative(Instance *inst, const unsigned *unknowns, siz
     in[0] = &inst->time; in[1] = inst->x; in[2] = inst->u; in[3] = inst->p; in[4] = inst->r;
     in[5] = sx; in[6] = su;
     out[0] = ddx; out[1] = dz;
-    call(inst, &m->jvp, in, 7, out, 2);
+    core_call(inst, &m->jvp, in, 7, out, 2);
     for (i = 0; i < n_unknown; i++) {
         const VariableInfo *v = &m->vars[unknowns[i]];
         switch (v->kind) {
@@ -786,7 +702,7 @@ Status core_adjoint_derivative(Instance *inst, const unsigned *unknowns, size_t 
                                const unsigned *knowns, size_t n_known, const double *seed,
                                double *sensitivity) {
     const ModelInfo *m = inst->m;
-    double *bdx = seed_area(inst), *bz = bdx + m->nx, *bx = bz + m->nz, *bu = bx + m->nx;
+    double *bdx = inst->seeds, *bz = bdx + m->nx, *bx = bz + m->nz, *bu = bx + m->nx;
     double *direct_x = bu + m->nu, *direct_u = direct_x + m->nx;
     const double *in[7];
     double *out[2];
@@ -797,7 +713,7 @@ Status core_adjoint_derivative(Instance *inst, const unsigned *unknowns, size_t 
         (n_known && (core_null(inst, "GetAdjointDerivative", knowns, "knowns") ||
                      core_null(inst, "GetAdjointDerivative", sensitivity, "sensitivity"))))
         return ST_ERROR;
-    if ((s = ensure_parameters(inst)) != ST_OK) return s;
+    if ((s = core_ensure_parameters(inst)) != ST_OK) return s;
     memset(bdx, 0, sizeof(double) * (size_t)(4 * m->nx + 2 * m->nu + m->nz));
     for (i = 0; i < n_unknown; i++) {
         const VariableInfo *v;
@@ -815,7 +731,7 @@ Status core_adjoint_derivative(Instance *inst, const unsigned *unknowns, size_t 
     in[0] = &inst->time; in[1] = inst->x; in[2] = inst->u; in[3] = inst->p; in[4] = inst->r;
     in[5] = bdx; in[6] = bz;
     out[0] = bx; out[1] = bu;
-    call(inst, &m->vjp, in, 7, out, 2);
+    core_call(inst, &m->vjp, in, 7, out, 2);
     for (i = 0; i < n_known; i++) {
         const VariableInfo *v = &m->vars[knowns[i]];
         sensitivity[i] = v->kind == VK_STATE ? bx[v->index] + direct_x[v->index] : bu[v->index] + direct_u[v->index];
@@ -823,119 +739,3 @@ Status core_adjoint_derivative(Instance *inst, const unsigned *unknowns, size_t 
     return ST_OK;
 }
 
-/* ------------------------------------------------------------------------------------- */
-/* FMU states */
-
-#define STATE_MAGIC 0x4D465354u /* "MFST" */
-
-struct FmuState {
-    uint32_t magic;
-    uint32_t version;
-    uint64_t model_hash;
-    uint64_t n_values;
-    int32_t mode, parameters_dirty, k1_valid, stop_time_defined;
-    double time, start_time, stop_time, tolerance, h;
-    double values[]; /* the data block, then the first stage of the integrator */
-};
-
-static uint64_t model_hash(const ModelInfo *m) {
-    uint64_t h = 1469598103934665603ull; /* FNV-1a of the instantiation token */
-    const char *c;
-    for (c = m->token; *c; c++) h = (h ^ (unsigned char)*c) * 1099511628211ull;
-    return h;
-}
-
-static size_t state_size(const Instance *inst) {
-    return sizeof(FmuState) + (inst->n_data + (size_t)inst->m->nx) * sizeof(double);
-}
-
-Status core_get_state(Instance *inst, FmuState **state) {
-    FmuState *st;
-    if (core_null(inst, "GetFMUState", state, "FMUState")) return ST_ERROR;
-    st = *state;
-    if (st && (st->magic != STATE_MAGIC || st->n_values != inst->n_data + (size_t)inst->m->nx))
-        return core_fail(inst, ST_ERROR, "GetFMUState: the given FMU state does not belong to this model");
-    if (!st) st = (FmuState *)malloc(state_size(inst));
-    if (!st) return core_fail(inst, ST_ERROR, "GetFMUState: out of memory");
-    st->magic = STATE_MAGIC;
-    st->version = 1;
-    st->model_hash = model_hash(inst->m);
-    st->n_values = inst->n_data + (size_t)inst->m->nx;
-    st->mode = (int32_t)inst->mode;
-    st->parameters_dirty = inst->parameters_dirty;
-    st->k1_valid = inst->k1_valid;
-    st->stop_time_defined = inst->stop_time_defined;
-    st->time = inst->time;
-    st->start_time = inst->start_time;
-    st->stop_time = inst->stop_time;
-    st->tolerance = inst->tolerance;
-    st->h = inst->h;
-    memcpy(st->values, inst->data, inst->n_data * sizeof(double));
-    memcpy(st->values + inst->n_data, inst->k[0], (size_t)inst->m->nx * sizeof(double));
-    *state = st;
-    return ST_OK;
-}
-
-static Status valid_state(Instance *inst, const FmuState *st, const char *function) {
-    if (!st) return core_fail(inst, ST_ERROR, "%s: the FMU state is NULL", function);
-    if (st->magic != STATE_MAGIC || st->version != 1 || st->model_hash != model_hash(inst->m) ||
-        st->n_values != inst->n_data + (size_t)inst->m->nx)
-        return core_fail(inst, ST_ERROR, "%s: the FMU state does not belong to this model", function);
-    return ST_OK;
-}
-
-Status core_set_state(Instance *inst, const FmuState *st) {
-    if (valid_state(inst, st, "SetFMUState") != ST_OK) return ST_ERROR;
-    inst->mode = (Mode)st->mode;
-    inst->parameters_dirty = st->parameters_dirty;
-    inst->k1_valid = st->k1_valid;
-    inst->stop_time_defined = st->stop_time_defined;
-    inst->time = st->time;
-    inst->start_time = st->start_time;
-    inst->stop_time = st->stop_time;
-    inst->tolerance = st->tolerance;
-    inst->h = st->h;
-    memcpy(inst->data, st->values, inst->n_data * sizeof(double));
-    memcpy(inst->k[0], st->values + inst->n_data, (size_t)inst->m->nx * sizeof(double));
-    inst->derived_valid = 0;
-    return ST_OK;
-}
-
-Status core_free_state(Instance *inst, FmuState **state) {
-    (void)inst;
-    if (state && *state) {
-        free(*state);
-        *state = NULL;
-    }
-    return ST_OK;
-}
-
-size_t core_serialized_size(Instance *inst, const FmuState *state) {
-    (void)state;
-    return state_size(inst);
-}
-
-Status core_serialize(Instance *inst, const FmuState *state, char *buffer, size_t size) {
-    if (valid_state(inst, state, "SerializeFMUState") != ST_OK) return ST_ERROR;
-    if (core_null(inst, "SerializeFMUState", buffer, "serializedState")) return ST_ERROR;
-    if (size < state_size(inst))
-        return core_fail(inst, ST_ERROR, "SerializeFMUState: buffer of %zu bytes, %zu needed", size, state_size(inst));
-    memcpy(buffer, state, state_size(inst));
-    return ST_OK;
-}
-
-Status core_deserialize(Instance *inst, const char *buffer, size_t size, FmuState **state) {
-    FmuState header;
-    if (core_null(inst, "DeserializeFMUState", buffer, "serializedState") ||
-        core_null(inst, "DeserializeFMUState", state, "FMUState"))
-        return ST_ERROR;
-    if (size != state_size(inst))
-        return core_fail(inst, ST_ERROR, "DeserializeFMUState: %zu bytes given, a state of this model has %zu", size,
-                         state_size(inst));
-    memcpy(&header, buffer, sizeof header);
-    if (valid_state(inst, &header, "DeserializeFMUState") != ST_OK) return ST_ERROR;
-    if (!*state) *state = (FmuState *)malloc(size);
-    if (!*state) return core_fail(inst, ST_ERROR, "DeserializeFMUState: out of memory");
-    memcpy(*state, buffer, size);
-    return ST_OK;
-}

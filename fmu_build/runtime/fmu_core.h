@@ -1,7 +1,8 @@
 /* Generic FMI runtime shared by the FMI 2.0 and FMI 3.0 interfaces: instance life cycle,
- * state machine, variable access with checks, time events, the embedded integrator of
- * Co-Simulation, FMU states and directional derivatives. No globals: all data of an
- * instance hangs off its Instance. Nothing is printed; messages go to the logger. */
+ * state machine, variable access with checks, time events and directional derivatives
+ * (fmu_core.c), the embedded integrator of Co-Simulation (fmu_integrator.c) and FMU states
+ * (fmu_state.c). No globals: all data of an instance hangs off its Instance. Nothing is
+ * printed; messages go to the logger. */
 #ifndef FMU_CORE_H
 #define FMU_CORE_H
 
@@ -46,10 +47,14 @@ typedef struct Instance {
     double time, start_time, stop_time, tolerance;
     int stop_time_defined;
 
-    /* one block of doubles holds every segment below (see fmu_model.h) */
+    /* one block of doubles holds every segment below (see fmu_model.h); the first n_data
+     * are what an FMU state saves, the rest is scratch */
     double *data;
     double *x, *u, *p, *q, *z, *dx, *r, *tau;
     size_t n_data;
+    double *check_ok;  /* results of the parameter checks, then of the state checks */
+    double *seeds;     /* seeds and results of directional and adjoint derivatives */
+    double *p_trial, *tau_trial; /* parameters and event times a setter would give */
     int derived_valid;    /* dx and z are up to date */
     int parameters_dirty; /* q, tau and the parameter checks must be recomputed */
 
@@ -58,6 +63,7 @@ typedef struct Instance {
     int k1_valid;
     double *k[DOPRI_STAGES], *x_stage, *x_new;
     long n_steps, n_rejected;
+    int stiff_steps, nonstiff_steps; /* Hairer's stiffness detection */
 
     /* CasADi work vectors, sized for the largest function */
     const double **arg;
@@ -132,5 +138,16 @@ Status core_deserialize(Instance *inst, const char *buffer, size_t size, FmuStat
 
 /* checks shared by the interfaces */
 int core_null(Instance *inst, const char *function, const void *pointer, const char *what);
+
+/* shared by the runtime's own files (fmu_core.c, fmu_integrator.c, fmu_state.c) */
+int core_call(Instance *inst, const CasadiFunction *f, const double *const *in, int n_in, double *const *out,
+              int n_out);
+void core_eval_ode(Instance *inst, double t, const double *x, double *dx);
+void core_update_relations(Instance *inst);
+double core_next_event_after(const Instance *inst, double t);
+Status core_ensure_parameters(Instance *inst);
+Status core_check_states(Instance *inst);
+Status core_check_bounds(Instance *inst, const VariableInfo *v, double value);
+const char *core_mode_name(Mode mode);
 
 #endif

@@ -63,6 +63,10 @@ typedef struct {
     int n_parameter_checks, n_state_checks;
     const char *const *check_messages; /* parameter checks first, then state checks */
     const char *const *check_names;
+    /* the time events after which the state equations use each parameter (a pulse's time and
+     * amplitude): those of p[k] are event_use[event_use_start[k] .. event_use_start[k + 1]) */
+    const int *event_use_start;
+    const int *event_use;
     /* (t, x, u, p, r) -> dx ; (t, x, u, p, r) -> z */
     CasadiFunction ode, alg;
     /* (t, x, u, p, r, seed_x, seed_u) -> (d_dx, d_z) */
