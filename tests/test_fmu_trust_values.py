@@ -228,3 +228,35 @@ def test_derivative_units_are_written_simply(fmu, version):
     assert units["der(e)"] == "1/s2"
     assert units["der(A)"] == "N/s2"
     assert units["der(a)"] == "%"
+
+
+@pytest.fixture(scope="module")
+def rate_fmu(tmp_path_factory):
+    """A model with a calculated parameter k = 1/T: T = 0 makes it infinite."""
+    from fmu_build.build import build_package
+
+    root = tmp_path_factory.mktemp("rate") / "P"
+    root.mkdir()
+    (root / "package.mo").write_text('within;\npackage P "test package"\nend P;\n')
+    (root / "Decay.mo").write_text(
+        'within P;\nmodel Decay "exponential decay"\n'
+        '  parameter Real T(unit="s", min=0) = 2 "time constant";\n'
+        '  parameter Real k(unit="1/s") = 1/T "rate";\n'
+        '  output Real x(unit="1", start=1, fixed=true) "decaying quantity";\n'
+        'equation\n  der(x) = -k*x;\nend Decay;\n')
+    built = build_package(root, root.parent / "out")
+    return {b.version: b.path for b in built}
+
+
+@VERSIONS
+def test_an_infinite_calculated_parameter_is_an_error_naming_it(rate_fmu, version):
+    h = Harness(rate_fmu[version], "CS")
+    h.setup_and_init(stop=1.0)
+    h.set_values(["T"], [0.0])
+    expect_error(h, h.fmu.exitInitializationMode, "calculated parameter k", "not finite")
+    h.free()
+    h = Harness(rate_fmu[version], "CS")
+    h.init(stop=1.0)
+    h.step(0.0, 1.0)
+    assert h.get("x", "k") == [pytest.approx(math.exp(-0.5), rel=1e-9), 0.5]
+    h.free()
