@@ -3,7 +3,9 @@ model, checksum and the range of every field before the instance may use it (iss
 from __future__ import annotations
 
 import ctypes
+import shutil
 import struct
+import subprocess
 
 import pytest
 
@@ -149,3 +151,82 @@ def test_a_co_simulation_state_is_refused_by_a_model_exchange_instance(fmu):
 
 def test_a_truncated_state_is_refused(ding):
     expect_refused(ding, serialized(ding)[:-8], "bytes given")
+
+
+STATE_ROUND_TRIP_C = r"""
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+typedef void *C;
+typedef struct { void (*logger)(void *, const char *, int, const char *, const char *, ...);
+                 void *(*alloc)(size_t, size_t); void (*free)(void *); void *step; void *env; } Callbacks;
+static void quiet(void *e, const char *i, int s, const char *c, const char *m, ...) {}
+#define F(name, ret, args) ret(*name) args = (ret(*) args)dlsym(lib, #name)
+int main(int argc, char **argv) {
+    void *lib = dlopen(argv[1], RTLD_NOW);
+    Callbacks cb = {quiet, calloc, free, NULL, NULL};
+    F(fmi2Instantiate, C, (const char *, int, const char *, const char *, const Callbacks *, int, int));
+    F(fmi2SetupExperiment, int, (C, int, double, double, int, double));
+    F(fmi2EnterInitializationMode, int, (C));
+    F(fmi2ExitInitializationMode, int, (C));
+    F(fmi2DoStep, int, (C, double, double, int));
+    F(fmi2Reset, int, (C));
+    F(fmi2SetReal, int, (C, const unsigned *, size_t, const double *));
+    F(fmi2GetFMUstate, int, (C, void **));
+    F(fmi2SetFMUstate, int, (C, void *));
+    F(fmi2FreeFMUstate, int, (C, void **));
+    F(fmi2SerializedFMUstateSize, int, (C, void *, size_t *));
+    F(fmi2SerializeFMUstate, int, (C, void *, char *, size_t));
+    F(fmi2DeSerializeFMUstate, int, (C, const char *, size_t, void **));
+    F(fmi2FreeInstance, void, (C));
+    unsigned vr = (unsigned)atoi(argv[3]);
+    double late = 0.3;
+    void *state = NULL, *copy = NULL, *bad = NULL;
+    size_t size;
+    char *blob;
+    int failures = 0;
+    C c = fmi2Instantiate("valgrind", 1, argv[2], "file:///tmp/", &cb, 0, 0);
+    fmi2SetupExperiment(c, 1, 1e-10, 0.0, 1, 0.4);
+    fmi2EnterInitializationMode(c);
+    fmi2ExitInitializationMode(c);
+    failures += fmi2DoStep(c, 0.0, 0.12, 1) != 0;
+    failures += fmi2GetFMUstate(c, &state) != 0;
+    fmi2SerializedFMUstateSize(c, state, &size);
+    blob = malloc(size);
+    failures += fmi2SerializeFMUstate(c, state, blob, size) != 0;
+    failures += fmi2DeSerializeFMUstate(c, blob, size, &copy) != 0;     /* a new state */
+    failures += fmi2DeSerializeFMUstate(c, blob, size, &copy) != 0;     /* into the existing one */
+    blob[size - 1] ^= 1;
+    failures += fmi2DeSerializeFMUstate(c, blob, size, &bad) != 3;      /* corrupt: refused */
+    failures += bad != NULL;
+    failures += fmi2SetFMUstate(c, copy) != 0;
+    failures += fmi2SetReal(c, &vr, 1, &late) != 3;                     /* a fired pulse: refused */
+    failures += fmi2SetFMUstate(c, state) != 0;
+    failures += fmi2DoStep(c, 0.12, 0.28, 1) != 0;
+    fmi2FreeFMUstate(c, &state);
+    fmi2FreeFMUstate(c, &copy);
+    free(blob);
+    fmi2FreeInstance(c);
+    dlclose(lib);
+    printf("failures %d\n", failures);
+    return failures != 0;
+}
+"""
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_states_and_refusals_are_clean_under_valgrind(fmu, tmp_path):
+    from test_c_master import _binary
+
+    so, guid, vr = _binary(fmu("DingForceFatigue", 2))
+    source = tmp_path / "states.c"
+    source.write_text(STATE_ROUND_TRIP_C)
+    exe = tmp_path / "states"
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Wno-unused-parameter", "-o", str(exe), str(source), "-ldl"],
+                   check=True)
+    done = subprocess.run(["valgrind", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect",
+                           "--error-exitcode=3", "-q", str(exe), str(so), guid, str(vr["t_pulse[2]"])],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.stdout.strip() == "failures 0"
