@@ -46,7 +46,7 @@ Status core_fail(Instance *inst, Status status, const char *fmt, ...) {
     return status;
 }
 
-const char *core_mode_name(Mode mode) {
+static const char *mode_name(Mode mode) {
     switch (mode) {
     case M_INSTANTIATED: return "Instantiated";
     case M_INIT: return "Initialization Mode";
@@ -65,7 +65,7 @@ int core_refuse(Instance *inst, const char *function, int allowed) {
         core_log(inst, ST_FATAL, "logStatusFatal", "%s: not allowed, the instance had a fatal error", function);
         return 1;
     }
-    core_fail(inst, ST_ERROR, "%s: not allowed in %s", function, core_mode_name(inst->mode));
+    core_fail(inst, ST_ERROR, "%s: not allowed in %s", function, mode_name(inst->mode));
     return 1;
 }
 
@@ -120,7 +120,7 @@ double core_next_event_after(const Instance *inst, double t) {
     return next;
 }
 
-Status core_check_bounds(Instance *inst, const VariableInfo *v, double value) {
+static Status check_bounds(Instance *inst, const VariableInfo *v, double value) {
     if (value < v->min)
         return core_fail(inst, ST_ERROR, "%s = %.16g is below its minimum %.16g", v->name, value, v->min);
     if (value > v->max)
@@ -148,7 +148,7 @@ static Status refresh_parameters(Instance *inst) {
         if (v->kind != VK_CALCULATED) continue;
         if (!isfinite(inst->q[v->index]))
             return core_fail(inst, ST_ERROR, "the calculated parameter %s = %g is not finite", v->name, inst->q[v->index]);
-        if (core_check_bounds(inst, v, inst->q[v->index]) != ST_OK) return ST_ERROR;
+        if (check_bounds(inst, v, inst->q[v->index]) != ST_OK) return ST_ERROR;
     }
     if (nc > 0) {
         out[0] = ok;
@@ -407,8 +407,7 @@ static const char *kind_name(VariableKind kind) {
     case VK_STATE: return "the state";
     case VK_DERIVATIVE: return "the state derivative";
     case VK_CALCULATED: return "the calculated parameter";
-    case VK_ALGEBRAIC: return "the variable";
-    default: return "";
+    default: return "the variable";
     }
 }
 
@@ -471,7 +470,7 @@ static int refuse_set(Instance *inst, const VariableInfo *v) {
                   v->kind == VK_CONSTANT ? "constant" : v->kind == VK_CALCULATED ? "calculated parameter" : "computed variable");
         return 1;
     }
-    core_fail(inst, ST_ERROR, "%s cannot be set in %s", v->name, core_mode_name(mode));
+    core_fail(inst, ST_ERROR, "%s cannot be set in %s", v->name, mode_name(mode));
     return 1;
 }
 
@@ -534,7 +533,7 @@ static Status set_values(Instance *inst, const unsigned *vr, size_t n, const dou
         double x = integer ? (double)ivalue[i] : value[i];
         if (!v || refuse_set(inst, v)) return ST_ERROR;
         if (!isfinite(x)) return core_fail(inst, ST_ERROR, "%s: value %g for %s is not finite", function, x, v->name);
-        if (core_check_bounds(inst, v, x) != ST_OK) return ST_ERROR;
+        if (check_bounds(inst, v, x) != ST_OK) return ST_ERROR;
     }
     if (refuse_past_change(inst, vr, n, value, ivalue, function) != ST_OK) return ST_ERROR;
     for (i = 0; i < n; i++) {

@@ -147,7 +147,5 @@ void core_update_relations(Instance *inst);
 double core_next_event_after(const Instance *inst, double t);
 Status core_ensure_parameters(Instance *inst);
 Status core_check_states(Instance *inst);
-Status core_check_bounds(Instance *inst, const VariableInfo *v, double value);
-const char *core_mode_name(Mode mode);
 
 #endif

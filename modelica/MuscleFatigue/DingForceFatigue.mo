@@ -62,6 +62,7 @@ dtau1/dt = -(tau1 - tau1_rest)/tau_fat + alpha_tau1*F
 <p>The force equation is Ding's original form; the seed paper prints the decay term with
 an extra factor F (a typo: its published forces follow the form above). Each pulse time is
 a time event: integrators stop exactly on it. The pulse train is tunable, so a
-co-simulation master may change the coming pulses during a run.</p>
+co-simulation master may change the coming pulses during a run; a pulse that has fired is
+part of the trajectory, so its time and amplitude, and n, are then refused with a message.</p>
 </html>"));
 end DingForceFatigue;
