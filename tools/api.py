@@ -36,7 +36,7 @@ def solve(problem: Problem, fmu_dir: Path | None = None, monitor: Monitor | None
 
 def solve_to(problem: Problem, out_dir: Path, fmu_dir: Path | None = None, monitor: Monitor | None = None,
              certify: bool = True, command: str | None = None, strategy=None) -> tuple[Solution, dict, Path]:
-    """Solve (or evaluate `strategy`), certify with the adjoint module, write DIR/result.json
+    """Solve (or evaluate `strategy`), certify (tools.certify), write DIR/result.json
     and DIR/trajectory.csv."""
     solution, data = solve_and_certify(problem, fmu_dir, monitor, certify, command, strategy)
     path = write_result(data, Path(out_dir))
@@ -45,12 +45,12 @@ def solve_to(problem: Problem, out_dir: Path, fmu_dir: Path | None = None, monit
 
 def solve_and_certify(problem: Problem, fmu_dir: Path | None = None, monitor: Monitor | None = None,
                       certify: bool = True, command: str | None = None, strategy=None) -> tuple[Solution, dict]:
-    """Solve (or evaluate `strategy`) and, with `certify`, add the adjoint module's certificate."""
+    """Solve (or evaluate `strategy`) and, with `certify`, add the certificate of tools.certify."""
     solution = solve(problem, fmu_dir, monitor, strategy)
     data = solution_to_dict(solution, command)
     if certify:
-        from .adjoint import certify_result
-        data["certificate"] = certify_result(data)
+        from .certify import certify_result
+        data["certificate"] = certify_result(data, fmu_dir)
     return solution, data
 
 

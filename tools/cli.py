@@ -1,4 +1,4 @@
-"""fatigue-opt: the command line, a thin layer over tools.api, tools.reproduce, tools.adjoint,
+"""fatigue-opt: the command line, a thin layer over tools.api, tools.reproduce, tools.certify,
 tools.report and gui."""
 from __future__ import annotations
 
@@ -56,15 +56,16 @@ def cmd_solve(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from .adjoint import certify_file
+    from .api import ensure_fmus
+    from .certify import certify_file, format_certificate
 
+    # the project's own FMUs, matched by SHA-256; never the file the result names
+    fmu_dir = ensure_fmus(args.check_fmu_dir or args.fmu_dir, progress=_say)
     try:
-        certificate = certify_file(args.result, write=not args.no_write)
-    except ValueError as exc:  # ResultError and the adjoint module's own input errors
+        certificate = certify_file(args.result, write=not args.no_write, fmu_dir=fmu_dir)
+    except ValueError as exc:  # ResultError and CertificateError: a broken file
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    from .adjoint import format_certificate
-
     _say(format_certificate(certificate))
     return EXIT_OK if certificate["verdict"] == "holds" else EXIT_FAILED
 
@@ -125,6 +126,8 @@ def parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="check the necessary optimality conditions of a result file")
     c.add_argument("result", type=Path)
     c.add_argument("--no-write", action="store_true", help="do not add the certificate to the result file")
+    c.add_argument("--fmu-dir", dest="check_fmu_dir", type=Path, default=None,
+                   help="the project's FMUs to match the result's SHA-256 against (default build/fmus)")
     c.set_defaults(handler=cmd_check)
     r = sub.add_parser("reproduce", help="reproduce the tables of a seed document")
     r.add_argument("which", choices=["thesis", "bakir"])

@@ -159,20 +159,30 @@ def check_result(data, source: str):
     if abs(times[0]) > 1e-12 or abs(times[-1] - problem.t_final) > 1e-9 * max(1.0, problem.t_final):
         raise ResultError(f"{source}: trajectory runs from {times[0]} to {times[-1]} s, the problem from 0 to "
                           f"{problem.t_final} s")
+    if not isinstance(data["final_state"], dict):
+        raise ResultError(f"{source}: final_state: expected an object of state values, got "
+                          f"{type(data['final_state']).__name__}")
     for name, value in data["final_state"].items():
         _finite(value, f"{source}: final_state {name}")
+    if not isinstance(data["solver"], dict):
+        raise ResultError(f"{source}: solver: expected an object, got {type(data['solver']).__name__}")
     if problem.model == EFFORT_MODEL:
         control = data.get("control")
-        if not isinstance(control, dict) or "time" not in control or "value" not in control:
+        if not isinstance(control, dict) or not all(isinstance(control.get(k), list) for k in ("time", "value")):
             raise ResultError(f"{source}: an effort result needs control.time and control.value")
         if len(control["value"]) != problem.intervals or len(control["time"]) != problem.intervals + 1:
             raise ResultError(f"{source}: control has {len(control['value'])} values on {len(control['time'])} "
                               f"edges, the problem has {problem.intervals} intervals")
         for k, v in enumerate(control["value"]):
             _finite(v, f"{source}: control value[{k}]")
+        edges = problem.interval_edges()
+        for k, v in enumerate(control["time"]):
+            _finite(v, f"{source}: control time[{k}]")
+            if abs(v - edges[k]) > 1e-9 * max(1.0, problem.t_final):
+                raise ResultError(f"{source}: control time[{k}] = {v!r}, the problem's interval edge is {edges[k]!r}")
     if problem.model == PULSE_MODEL:
         pulses = data.get("pulses")
-        if not isinstance(pulses, dict) or "times" not in pulses or "amplitudes" not in pulses:
+        if not isinstance(pulses, dict) or not all(isinstance(pulses.get(k), list) for k in ("times", "amplitudes")):
             raise ResultError(f"{source}: a pulse result needs pulses.times and pulses.amplitudes")
         if len(pulses["times"]) != problem.count or len(pulses["amplitudes"]) != problem.count:
             raise ResultError(f"{source}: {len(pulses['times'])} pulse times for count = {problem.count}")

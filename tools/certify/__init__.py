@@ -1,0 +1,128 @@
+"""`fatigue-opt check`: a result is certified only if it is the problem's, feasible, reproduced
+and satisfies the necessary conditions of optimality.
+
+In this order, on a path independent of the FMU and of the optimizer (the Modelica source
+through pymoca and CasADi, integrated by CVODES; see symbolic.py):
+1. provenance.py: the solve finished; the result's FMU is this project's build (by SHA-256).
+2. feasibility.py: every constraint of the stored problem holds for the stored strategy.
+3. replay.py: the strategy simulated again gives every stored number.
+4. effort.py / pulses.py: Pontryagin-type necessary conditions (costate, KKT).
+An infeasible strategy gets no optimality conditions: they mean nothing off the feasible set.
+
+Broken or wrong. A file is broken (CertificateError, exit 2 with one line) when it cannot
+describe a result of this project: unreadable, missing or mistyped keys, shapes that do not fit
+the problem (interval or pulse count), values outside the domain the Modelica source declares
+(min/max, asserts on parameters: amplitudes in [0, 1], times >= 0 and not decreasing), or a
+strategy the integrator cannot simulate (B = 1e300). A well-formed result is wrong (verdict
+fails, exit 1) when a condition fails: a violated constraint of the problem (bounds, fixed
+values, t_1 = 0, gaps), a stored number the strategy does not give, an unfinished solve, an
+FMU that is not this project's build, or a failed optimality condition.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..problems import EffortProblem
+from ..results import load_result, result_problem, write_atomic
+from .conditions import CertificateError, verdict
+from .effort import effort_conditions, published_effort, unbounded_conditions
+from .feasibility import check_domain, effort_constraints, pulse_constraints
+from .provenance import project_fmu, status_condition
+from .pulses import pulse_conditions, pulse_parameters, published_pulses
+from .replay import replay_effort, replay_pulses
+from .symbolic import symbolic_model
+
+__all__ = ["CertificateError", "certify_file", "certify_result", "format_certificate"]
+
+
+def certify_result(data: dict, fmu_dir: Path | None = None, source: str = "result") -> dict:
+    """The certificate of a checked result (load_result's data); CertificateError if broken."""
+    try:
+        problem = result_problem(data)
+    except ValueError as exc:
+        raise CertificateError(str(exc)) from None
+    sm = symbolic_model(problem.model)
+    try:
+        return _certify(sm, problem, data, fmu_dir, source)
+    except RuntimeError as exc:  # CasADi and CVODES report failures so, and so does the FMU driver
+        first = next((line.strip() for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
+        raise CertificateError(f"{source}: the strategy cannot be simulated: {first[:300]}") from None
+
+
+def _certify(sm, problem, data: dict, fmu_dir: Path | None, source: str) -> dict:
+    conditions = [status_condition(data["status"], source)]
+    identity, fmu_path = project_fmu(problem.model, data["solver"], fmu_dir, source)
+    conditions.append(identity)
+    effort = isinstance(problem, EffortProblem)
+    if effort:
+        u = np.asarray(data["control"]["value"], float)
+        check_domain(sm, {name: u for name in sm.inputs}, source)
+        feasibility = effort_constraints(problem, u)
+    else:
+        times = np.asarray(data["pulses"]["times"], float)
+        amps = np.asarray(data["pulses"]["amplitudes"], float)
+        values = {**{f"t_pulse[{i + 1}]": t for i, t in enumerate(times)},
+                  **{f"eta[{i + 1}]": a for i, a in enumerate(amps)}}
+        check_domain(sm, values, source, pulse_parameters(sm, problem, times, amps))
+        feasibility = pulse_constraints(problem, times, amps)
+    conditions += feasibility
+    certificate = {"model": sm.name, "objective": None}
+    if verdict(feasibility) == "fails":
+        certificate["method"] = "the strategy violates the problem's constraints: optimality not checked"
+    elif effort:
+        conditions += replay_effort(sm, problem, data, u, source)
+        if data["status"] == "unbounded":
+            conditions += unbounded_conditions(sm, problem, data)
+            certificate["method"] = "no optimum exists: the evidence is recomputed on the symbolic path"
+        else:
+            optimality, details = effort_conditions(sm, problem, u)
+            conditions += optimality
+            certificate.update(details)
+    else:
+        conditions += replay_pulses(sm, problem, data, times, amps, source)
+        optimality, details = pulse_conditions(sm, problem, times, amps, fmu_path, data["status"])
+        conditions += optimality
+        certificate.update(details)
+    certificate["verdict"] = verdict(conditions)
+    certificate["conditions"] = conditions
+    if certificate["objective"] is not None:
+        published = (published_effort(problem, certificate["objective"], certificate["verdict"]) if effort else
+                     published_pulses(problem, certificate["objective"], certificate["verdict"], data["status"]))
+        if published:
+            certificate["published"] = published
+    return certificate
+
+
+def certify_file(path: str | Path, write: bool = True, fmu_dir: Path | None = None) -> dict:
+    """Check a result file; with `write`, add the certificate to it (atomically)."""
+    data = load_result(path)
+    certificate = certify_result(data, fmu_dir, str(path))
+    if write:
+        data["certificate"] = certificate
+        write_atomic(Path(path), json.dumps(data, indent=1, allow_nan=False, default=_plain_number))
+    return certificate
+
+
+def _plain_number(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    raise TypeError(type(value))
+
+
+def format_certificate(certificate: dict) -> str:
+    lines = [f"necessary conditions ({certificate['model']}): {certificate['verdict'].upper()}"]
+    for c in certificate["conditions"]:
+        mark = {"holds": "ok  ", "fails": "FAIL", "info": "info"}[c["verdict"]]
+        bound = f" (tolerance {c['tolerance']:.1e})" if c["verdict"] != "info" else ""
+        lines.append(f"  [{mark}] {c['name']}: residual {c['residual']:.3e}{bound}")
+        if c["verdict"] == "fails":
+            lines.append(f"         {c['description']}")
+    published = certificate.get("published")
+    if published:
+        lines.append(f"  published: {published['strategy']}: "
+                     f"{'could be optimal' if published['could_be_optimal'] else 'cannot be optimal'}: "
+                     f"{published['reason']}")
+    return "\n".join(lines)

@@ -1,0 +1,17 @@
+"""The vocabulary of a certificate: conditions with a residual, a tolerance and a verdict."""
+from __future__ import annotations
+
+
+class CertificateError(ValueError):
+    """A result the check cannot work with: broken, not wrong (exit 2)."""
+
+
+def condition(name, description, residual, tolerance, unit="", info=False, **extra) -> dict:
+    residual = float(residual)
+    verdict = "info" if info else ("holds" if residual <= tolerance else "fails")
+    return {"name": name, "description": description, "residual": residual, "tolerance": float(tolerance),
+            "unit": unit, "verdict": verdict, **extra}
+
+
+def verdict(conditions: list[dict]) -> str:
+    return "fails" if any(c["verdict"] == "fails" for c in conditions) else "holds"

@@ -1,0 +1,173 @@
+"""Optimality of a sampled-data effort B(t) (piecewise constant on N intervals): the costate runs
+backward from lambda(T) = grad phi; on each interval the averaged Hamiltonian gradient
+g_k = int dH/dB dt must vanish, or have the sign that pushes against an active bound."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..problems import EffortProblem
+from ..published import THESIS_TABLE, THESIS_WEIGHTS, thesis_metrics
+from .conditions import condition, verdict
+from .symbolic import Integrators, SymbolicModel, parameter_values, segment_params
+
+# Relative first-order effect on J of the residual of eq. 18 (see _effort_scale). The optimizer
+# stops where the noise of J (integrator tolerance 1e-10) hides further gains, at residuals of
+# 1e-8 to 3e-7; a 1 % perturbation of an optimum gives about 1e-2.
+EFFORT_TOLERANCE = 1e-5
+HAMILTONIAN_TOLERANCE = 1e-7  # relative variation of H within one interval
+ACTIVE = 1e-9  # 1/s: a bound this close is active
+
+
+def effort_integrators(sm: SymbolicModel, problem: EffortProblem) -> Integrators:
+    from ..effort import model_parameters
+
+    return Integrators(sm, parameter_values(sm, model_parameters(problem)))
+
+
+def effort_weights(sm: SymbolicModel, problem: EffortProblem) -> np.ndarray:
+    from ..effort import terminal_weights
+
+    w = terminal_weights(problem)
+    return np.array([w.get(s, 0.0) for s in sm.states])
+
+
+def effort_costate(sm: SymbolicModel, problem: EffortProblem, u: np.ndarray, ig: Integrators | None = None):
+    """Forward states at checkpoints, then the costate backward with, per interval, the
+    averaged Hamiltonian gradient g_k = int dH/dB dt, the range of H and the largest |dH/dB|."""
+    ig = ig or effort_integrators(sm, problem)
+    p = np.zeros(0)  # every parameter is fixed inside the integrators
+    r = np.zeros(sm.r.numel())
+    edges = np.array(problem.interval_edges())
+    n, nx = problem.intervals, sm.x.numel()
+    x = np.zeros((n + 1, nx))
+    pieces = []
+    for k in range(n):
+        pieces.append(ig.pieces(x[k], edges[k], edges[k + 1], u[k], p, r))
+        x[k + 1] = pieces[-1][1][-1]
+    weights = effort_weights(sm, problem)
+    lam = np.zeros((n + 1, nx))
+    lam[n] = weights  # transversality: lambda(T) = grad phi
+    g = np.zeros(n)
+    H = np.zeros((n, 2))  # min and max of H on each interval
+    dH = np.zeros(n)  # max |dH/dB| on each interval
+    for k in range(n - 1, -1, -1):
+        costate, values, slopes = lam[k + 1], [], []
+        piece_edges, states = pieces[k]
+        for j in range(len(piece_edges) - 2, -1, -1):
+            a, h = piece_edges[j], piece_edges[j + 1] - piece_edges[j]
+            out = np.array(ig.backward(x0=np.concatenate([states[j + 1], costate, np.zeros(ig.ntheta)]),
+                                       p=segment_params(a, h, u[k], p, r))["xf"])
+            costate = out[nx:2 * nx, -1]
+            g[k] += out[2 * nx, -1]  # the input is the first entry of theta
+            for column, sigma in enumerate(ig.grid):
+                args = (a + (1 - sigma) * h, out[:nx, column], out[nx:2 * nx, column], u[k], p, r)
+                values.append(float(ig.hamiltonian(*args)))
+                slopes.append(abs(float(ig.dH_du(*args))))
+        lam[k] = costate
+        H[k] = min(values), max(values)
+        dH[k] = max(slopes)
+    return {"x": x, "lam": lam, "g": g, "H": H, "dH": dH, "J": float(weights @ x[n]), "edges": edges}
+
+
+def _effort_scale(problem: EffortProblem, u: np.ndarray, J: float) -> float:
+    """Turns dH/dB (J per 1/s per s) into the relative change of J when B changes by its own
+    size over the whole horizon."""
+    return max(1.0, float(np.max(np.abs(u)))) * problem.t_final / max(1.0, abs(J))
+
+
+def effort_residuals(problem: EffortProblem, u: np.ndarray, g: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Violation of eq. 18 on each interval, in J per (1/s) per s: |g_k| in the interior, the part
+    of g_k that would improve J by leaving an active bound otherwise."""
+    h = np.diff(edges)
+    mean = g / h
+    at_lower = np.zeros_like(u, bool) if problem.lower is None else u <= problem.lower + ACTIVE
+    at_upper = np.zeros_like(u, bool) if problem.upper is None else u >= problem.upper - ACTIVE
+    residual = np.abs(mean)
+    residual[at_lower] = np.maximum(0.0, mean[at_lower])  # only g > 0 (raise B) would improve J
+    residual[at_upper] = np.maximum(0.0, -mean[at_upper])
+    return residual
+
+
+def effort_conditions(sm: SymbolicModel, problem: EffortProblem, u: np.ndarray) -> tuple[list[dict], dict]:
+    """The optimality conditions, and the costate data for the certificate."""
+    c = effort_costate(sm, problem, u)
+    J = c["J"]
+    scale = _effort_scale(problem, u, J)
+    residual = effort_residuals(problem, u, c["g"], c["edges"]) * scale
+    worst = int(np.argmax(residual))
+    on_bound = int(np.sum((u <= (problem.lower if problem.lower is not None else -np.inf) + ACTIVE)
+                          | (u >= (problem.upper if problem.upper is not None else np.inf) - ACTIVE)))
+    H_scale = max(1e-12, float(np.max(np.abs(c["H"]))))
+    within = float(np.max(c["H"][:, 1] - c["H"][:, 0])) / H_scale
+    conditions = [
+        condition("averaged Hamiltonian gradient (eq. 18)",
+                  f"max over the {problem.intervals} intervals of |int dH/dB dt| / h, or its part pushing against "
+                  f"an active bound ({on_bound} intervals on a bound), times |B|max*T/|J|",
+                  residual[worst], EFFORT_TOLERANCE, "relative", worst_interval=worst,
+                  worst_time=[float(c["edges"][worst]), float(c["edges"][worst + 1])]),
+        condition("Hamiltonian constant on each interval",
+                  "max over intervals of the variation of H = lambda . f (autonomous dynamics, constant B)",
+                  within, HAMILTONIAN_TOLERANCE, "relative"),
+        condition("pointwise dH/dB = 0", "how far the piecewise-constant control is from the continuous-time "
+                  "optimum: max |dH/dB| off the bounds, times |B|max*T/|J|",
+                  _pointwise(problem, u, c["dH"]) * scale, 0.0, "relative", info=True),
+        condition("Hamiltonian drift", "max - min of H over the horizon (jumps at the control steps vanish as "
+                  "the intervals shrink)", float(np.max(c["H"]) - np.min(c["H"])) / H_scale, 0.0, "relative",
+                  info=True),
+    ]
+    details = {
+        "method": "costate lambda' = -dH/dx backward from lambda(T) = grad phi (CVODES, rtol 1e-12) on the "
+                  "Modelica model through pymoca and CasADi",
+        "objective": J, "gradient": c["g"].tolist(),
+        "costate": {"time": c["edges"].tolist(),
+                    **{f"lambda_{s}": c["lam"][:, i].tolist() for i, s in enumerate(sm.states)
+                       if np.any(c["lam"][:, i] != c["lam"][-1, i])}},
+    }
+    return conditions, details
+
+
+def _pointwise(problem: EffortProblem, u: np.ndarray, dH: np.ndarray) -> float:
+    free = np.ones_like(u, bool)
+    if problem.lower is not None:
+        free &= u > problem.lower + ACTIVE
+    if problem.upper is not None:
+        free &= u < problem.upper - ACTIVE
+    return float(np.max(dH[free])) if free.any() else 0.0
+
+
+def published_effort(problem: EffortProblem, J: float, verdict_: str) -> dict | None:
+    name = problem.published
+    if name not in THESIS_TABLE or name not in THESIS_WEIGHTS:
+        return None
+    wa, wf, wb = THESIS_WEIGHTS[name]
+    if (problem.weights["MA"], problem.weights["MF"], problem.weights["B2"]) != (wa, wf, wb) or \
+            problem.exponents != {"MA": 1.0, "MF": 1.0}:
+        return None
+    m = thesis_metrics(name)
+    bound = wa * m["a"] - wf * m["b"] - wb * m["c"] ** 2 / problem.t_final
+    could = not (verdict_ == "holds" and J > bound + 1e-6 * max(1.0, abs(J)))
+    return {"strategy": f"thesis {name} (Table {THESIS_TABLE[name][6]})", "metrics": m, "J_at_most": bound,
+            "J_certified": J, "could_be_optimal": could,
+            "reason": (f"its metrics give J <= wA*a - wF*b - wB*c^2/T = {bound:.6g} (int B^2 >= c^2/T), below the "
+                       f"certified optimum {J:.6g}" if not could else "its metrics do not rule it out")}
+
+
+def unbounded_conditions(sm: SymbolicModel, problem: EffortProblem, data: dict) -> list[dict]:
+    evidence = data.get("evidence") or {}
+    efforts = evidence.get("efforts", [])
+    ig = effort_integrators(sm, problem)
+    values = [effort_objective(sm, problem, np.full(problem.intervals, b), ig) for b in efforts]
+    growing = len(values) >= 2 and all(b > a for a, b in zip(values, values[1:]))
+    return [condition("unbounded: J grows along the evidence", "J recomputed from the Modelica source for "
+                      "the constant efforts of the evidence: " + ", ".join(
+                          f"B = {b:g} 1/s: J = {v:.4g}" for b, v in zip(efforts, values)),
+                      0.0 if growing else 1.0, 0.0)]
+
+
+def effort_objective(sm: SymbolicModel, problem: EffortProblem, u: np.ndarray, ig: Integrators) -> float:
+    r = np.zeros(sm.r.numel())
+    edges = problem.interval_edges()
+    x = np.zeros(sm.x.numel())
+    for k in range(problem.intervals):
+        x = ig.step(x, edges[k], edges[k + 1] - edges[k], u[k], np.zeros(0), r)
+    return float(effort_weights(sm, problem) @ x)

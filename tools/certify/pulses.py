@@ -1,0 +1,187 @@
+"""Optimality of a pulse train (Bakir et al., Theorem 2.4, in general form): the costate gives
+the gradient of J = w . x(T) with respect to every pulse time (the jump of f at the pulse plus
+the smooth dependence) and amplitude; the KKT conditions with the interpulse and amplitude
+constraints must hold."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..problems import PulseProblem
+from ..published import BAKIR_BEST
+from .conditions import condition
+from .symbolic import Integrators, SymbolicModel, parameter_values, segment_params
+
+PULSE_TOLERANCE = 1e-5  # relative effect on J of the KKT residual (gradient * T / |J|)
+GRADIENT_AGREEMENT = 1e-5  # costate gradient against finite differences of the FMU
+ACTIVE = 1e-9  # s (times) or 1 (amplitudes): a constraint this close is active
+
+
+def pulse_parameters(sm: SymbolicModel, problem: PulseProblem, times, amplitudes) -> dict[str, float]:
+    values = {**problem.parameters, "n": problem.count,
+              **{f"t_pulse[{i + 1}]": t for i, t in enumerate(times)},
+              **{f"eta[{i + 1}]": a for i, a in enumerate(amplitudes)}}
+    return parameter_values(sm, values)
+
+
+def pulse_integrators(sm: SymbolicModel, problem: PulseProblem, values: dict) -> Integrators:
+    """Integrators whose pulse times and amplitudes stay symbolic (fixed values elsewhere)."""
+    count = problem.count
+    return Integrators(sm, values, [f"t_pulse[{i + 1}]" for i in range(count)] + [f"eta[{i + 1}]" for i in range(count)])
+
+
+class Train:
+    """The segments between the relations' event times, with the values every evaluation needs."""
+
+    def __init__(self, sm: SymbolicModel, problem: PulseProblem, times, amplitudes, ig: Integrators | None = None):
+        values = pulse_parameters(sm, problem, times, amplitudes)
+        self.ig = ig or pulse_integrators(sm, problem, values)
+        full = np.array([values[n] for n in sm.parameters])
+        self.p = np.array([values[n] for n in self.ig.free])
+        self.tau = np.array(ca.Function("tau", [sm.p], [sm.tau])(full)).ravel()
+        self.x0 = np.array(ca.Function("x0", [sm.p], [sm.x0])(full)).ravel()
+        T = problem.t_final
+        self.edges = sorted({0.0, T, *[t for t in self.tau if 0.0 < t < T]})
+
+    def relations(self, t) -> np.ndarray:
+        return (t >= self.tau).astype(float)  # right-continuous, as in the FMU
+
+
+def pulse_gradient(sm: SymbolicModel, problem: PulseProblem, times, amplitudes, ig: Integrators | None = None):
+    """J = w . x(T), and dJ/dt_i, dJ/deta_i from the costate."""
+    train = Train(sm, problem, times, amplitudes, ig)
+    ig, p, edges = train.ig, train.p, train.edges
+    nx = sm.x.numel()
+    pieces, x = [], train.x0
+    for a, b in zip(edges[:-1], edges[1:]):
+        pieces.append(ig.pieces(x, a, b, [], p, train.relations(a)))
+        x = pieces[-1][1][-1]
+    weights = np.array([problem.weights.get(s, 0.0) for s in sm.states])
+    J = float(weights @ x)
+    lam = weights.copy()
+    q = np.zeros(ig.ntheta)
+    jumps = {}
+    for k in range(len(edges) - 2, -1, -1):
+        a = edges[k]
+        piece_edges, states = pieces[k]
+        for j in range(len(piece_edges) - 2, -1, -1):
+            s, h = piece_edges[j], piece_edges[j + 1] - piece_edges[j]
+            out = np.array(ig.backward(x0=np.concatenate([states[j + 1], lam, q]),
+                                       p=segment_params(s, h, [], p, train.relations(a)))["xf"])[:, -1]
+            lam, q = out[nx:2 * nx], out[2 * nx:]
+        # a pulse switching on at t = a moves with t_i: dJ/dt_i gets lambda . (f_before - f_after)
+        before, after = train.relations(np.nextafter(a, -np.inf)), train.relations(a)
+        for j in np.flatnonzero(after != before):
+            f_before = np.array(ig.dynamics(a, states[0], [], p, before)).ravel()
+            f_after = np.array(ig.dynamics(a, states[0], [], p, after)).ravel()
+            jumps[j] = float(lam @ (f_before - f_after))
+    index = {name: i for i, name in enumerate(ig.sensitivities)}
+    d_times = np.array([q[index[f"t_pulse[{i + 1}]"]] + _jump_of(sm, jumps, i) for i in range(problem.count)])
+    d_amps = np.array([q[index[f"eta[{i + 1}]"]] for i in range(problem.count)])
+    return J, d_times, d_amps
+
+
+def _jump_of(sm: SymbolicModel, jumps: dict, pulse: int) -> float:
+    """The event term of pulse `pulse`: the relation whose event time is t_pulse[pulse + 1]."""
+    name = f"t_pulse[{pulse + 1}]"
+    target = ca.SX(sm.p[sm.parameters.index(name)])
+    for j in range(sm.tau.numel()):
+        if ca.is_equal(ca.simplify(sm.tau[j]), target, 3):
+            return jumps.get(j, 0.0)
+    return 0.0
+
+
+def pulse_conditions(sm: SymbolicModel, problem: PulseProblem, times, amps, fmu_path: Path | None,
+                     status: str) -> tuple[list[dict], dict]:
+    """The optimality conditions, and the gradient data for the certificate. `fmu_path`: the
+    project's build of the result's FMU for the finite-difference cross-check, or None."""
+    J, d_t, d_a = pulse_gradient(sm, problem, times, amps)
+    T, n = problem.t_final, problem.count
+    fd = _fmu_differences(fmu_path, problem, times, amps) if fmu_path else None
+    costate = np.concatenate([d_t[1:], d_a])
+    if fd is not None:
+        agreement = float(np.max(np.abs(costate - fd)) / max(1e-12, float(np.max(np.abs(fd)))))
+        conditions = [condition(
+            "costate gradient = FMU finite differences",
+            "max |dJ/d(t, eta) from the costate - central differences of the FMU| / max |differences|",
+            agreement, GRADIENT_AGREEMENT, "relative")]
+    else:
+        conditions = [condition("costate gradient = FMU finite differences",
+                                "not run: no build of this project matches the result's FMU", 0.0, 0.0, info=True)]
+    kkt = {}
+    if "times" in problem.optimize and n > 1:
+        residual, multipliers, active = _time_kkt(problem, times, d_t)
+        kkt.update(multipliers=multipliers.tolist(), active_gaps=active)
+        conditions.append(condition(
+            "KKT stationarity in the pulse times (Theorem 2.4 (2))",
+            "|dJ/dt_i + mu_{i-1} - mu_i| with multipliers of the active interpulse constraints, times T/|J|",
+            residual * T / max(1.0, abs(J)), PULSE_TOLERANCE, "relative"))
+        conditions.append(condition(
+            "multipliers of active interpulse constraints >= 0", "-min(mu) over the active constraints, times T/|J|",
+            max(0.0, -float(np.min(multipliers))) * T / max(1.0, abs(J)) if len(multipliers) else 0.0,
+            PULSE_TOLERANCE, "relative"))
+    if "amplitudes" in problem.optimize:
+        residual = np.abs(d_a)
+        residual[amps >= 1 - ACTIVE] = np.maximum(0.0, -d_a[amps >= 1 - ACTIVE])
+        residual[amps <= ACTIVE] = np.maximum(0.0, d_a[amps <= ACTIVE])
+        conditions.append(condition(
+            "amplitude conditions (Theorem 2.4 (1))", "dJ/deta_i = 0 inside (0, 1), >= 0 at 1, <= 0 at 0; "
+            "violation times 1/|J|", float(np.max(residual)) / max(1.0, abs(J)), PULSE_TOLERANCE, "relative"))
+    details = {
+        "method": "costate backward from p(T) = grad phi over the segments between pulses (CVODES, rtol 1e-12); "
+                  "gradients of Theorem 2.4 from the costate, checked against finite differences of the FMU",
+        "objective": J,
+        "gradient": {"times": d_t.tolist(), "amplitudes": d_a.tolist(),
+                     "fmu_differences": None if fd is None else fd.tolist()},
+        **({"kkt": kkt} if kkt else {}),
+    }
+    return conditions, details
+
+
+def published_pulses(problem: PulseProblem, J: float, verdict_: str, status: str) -> dict | None:
+    if not (problem.published == "bakir" and problem.weights == {"F": 1.0} and problem.count == 8
+            and "times" in problem.optimize and status != "evaluated"):
+        return None
+    return {"strategy": "Bakir et al., best published train (Bocop)", "F_published": BAKIR_BEST,
+            "F_certified": J, "could_be_optimal": not (verdict_ == "holds" and J > BAKIR_BEST + 0.05),
+            "reason": f"the certified train reaches F(T) = {J:.4f} N against {BAKIR_BEST} N"}
+
+
+def _time_kkt(problem: PulseProblem, times: np.ndarray, d_t: np.ndarray):
+    """Least-squares multipliers of the active constraints g_i = t_{i+1} - t_i - I_m >= 0."""
+    n, T = problem.count, problem.t_final
+    gaps = np.diff(np.concatenate([times, [T]])) - problem.min_interval
+    active = [i for i in range(n) if gaps[i] <= ACTIVE]
+    # maximum of J subject to g >= 0: dJ/dt + sum_i mu_i dg_i/dt = 0 with mu >= 0. Gap i (from 0)
+    # runs from times[i] to times[i + 1] (or T): dg_i/dt is +1 at its end, -1 at its start.
+    # Row j stands for times[j + 1] (t_1 = 0 is fixed).
+    A = np.zeros((n - 1, len(active)))
+    for col, i in enumerate(active):
+        if i <= n - 2:
+            A[i, col] += 1.0  # times[i + 1] ends gap i
+        if i >= 1:
+            A[i - 1, col] -= 1.0  # times[i] starts it
+    grad = d_t[1:]
+    if active:
+        mu, *_ = np.linalg.lstsq(A, -grad, rcond=None)
+        residual = grad + A @ mu
+    else:
+        mu, residual = np.zeros(0), grad
+    return float(np.max(np.abs(residual))), mu, active
+
+
+def _fmu_differences(fmu_path: Path, problem: PulseProblem, times, amps) -> np.ndarray:
+    """dJ/d(t_2..t_n, eta) by central differences of the FMU's own simulation."""
+    from ..fmu_driver import FmuFile
+    from ..pulses import PulseShooting
+
+    file = FmuFile(fmu_path)
+    shooting = PulseShooting(file, problem)
+    try:
+        _, d_t, d_a = shooting.value_and_gradients(times, amps, True, True)
+    finally:
+        shooting.close()
+        file.close()
+    return np.concatenate([d_t, d_a])

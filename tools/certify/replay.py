@@ -1,0 +1,161 @@
+"""Are the stored numbers those of the stored strategy? The strategy is simulated again on the
+symbolic path (CVODES at rtol 1e-12) and every stored number is compared: objective, final
+state, metrics and each trajectory sample."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..problems import EffortProblem, PulseProblem
+from ..solution import effort_metrics, trapezoid_metrics
+from .conditions import CertificateError, condition
+from .effort import effort_integrators, effort_weights
+from .pulses import Train
+from .symbolic import Integrators, SymbolicModel
+
+# Relative agreement a stored number must reach, per unit of the FMU integrator's tolerance
+# (solver.tolerance, 1e-10 by default). Measured on honest results at 1e-10: objective 1e-12,
+# final state 3e-11, metrics 1e-12, trajectory samples 5e-10 (effort, j1) and 3e-9 (pulses,
+# bakir_times; the FMU steps across each pulse). A tampered number (MA x 1.5) is off by 0.5.
+AGREEMENT_PER_TOLERANCE = 1e3
+AGREEMENT_FLOOR = 1e-8
+
+
+def agreement_tolerance(problem) -> float:
+    return max(AGREEMENT_FLOOR, AGREEMENT_PER_TOLERANCE * problem.solver.tolerance)
+
+
+class Samples:
+    """The state at given times, with every variable's value on both sides of each sample
+    (inputs and relations change at interval edges and pulses; stored values may show either)."""
+
+    def __init__(self, sm: SymbolicModel, ig: Integrators, x0, edges, segment_args, times, left_args):
+        self.sm, self.ig = sm, ig
+        edges = np.asarray(edges, float)
+        times = np.asarray(times, float)
+        x, t, k = np.asarray(x0, float), float(edges[0]), 0
+        last = len(edges) - 2
+        self.x = np.zeros((len(times), sm.x.numel()))
+        self.sides = []
+        for row, s in enumerate(times):
+            while k < last and s > edges[k + 1]:
+                x, t = self._advance(x, t, edges[k + 1], segment_args(k)), edges[k + 1]
+                k += 1
+            x, t = self._advance(x, t, s, segment_args(k)), s
+            self.x[row] = x
+            right = segment_args(k + 1) if k < last and s == edges[k + 1] else segment_args(k)
+            left = segment_args(k) if s > edges[k] else (left_args if k == 0 else segment_args(k - 1))
+            self.sides.append((left, right))
+        self.times = times
+        self.final = x
+
+    def _advance(self, x, t, target, args):
+        return x if target <= t else self.ig.step(x, t, target - t, *args)
+
+    def column(self, name: str) -> np.ndarray:
+        """Samples of `name`: shape (samples, 2), the left and right values."""
+        sm = self.sm
+        if name in sm.states:
+            value = self.x[:, sm.states.index(name)]
+            return np.stack([value, value], axis=1)
+        out = np.zeros((len(self.times), 2))
+        for row, (t, x, sides) in enumerate(zip(self.times, self.x, self.sides)):
+            for side, (u, p, r) in enumerate(sides):
+                if name in sm.inputs:
+                    out[row, side] = np.atleast_1d(u)[sm.inputs.index(name)]
+                elif name in sm.algebraics:
+                    out[row, side] = float(self.ig.algebraics(t, x, u, p, r)[sm.algebraics.index(name)])
+                else:
+                    raise CertificateError(f"the trajectory column {name!r} is not a variable of {sm.name}")
+        return out
+
+
+def _relative(stored, replayed) -> float:
+    return abs(stored - replayed) / max(1.0, abs(replayed))
+
+
+def compare_trajectory(samples: Samples, trajectory: dict, tolerance: float, source: str) -> dict:
+    worst = (0.0, "", 0)
+    for name, column in trajectory.items():
+        if name == "time":
+            continue
+        both = samples.column(name)
+        stored = np.asarray(column, float)
+        scale = max(float(np.max(np.abs(both))), np.finfo(float).tiny)
+        residual = np.min(np.abs(both - stored[:, None]), axis=1) / scale
+        k = int(np.argmax(residual))
+        if residual[k] > worst[0] or not worst[1]:
+            worst = (float(residual[k]), name, k)
+    value, name, k = worst
+    return condition("trajectory reproduced", f"max over columns and samples of |stored - recomputed| / max |column| "
+                     f"(worst: {name} at t = {samples.times[k]:.6g} s)", value, tolerance, "relative")
+
+
+def compare_final_state(sm: SymbolicModel, final: np.ndarray, stored: dict, tolerance: float, source: str) -> dict:
+    if sorted(stored) != sorted(sm.states):
+        raise CertificateError(f"{source}: final_state has {sorted(stored)}, expected the states of {sm.name}: "
+                               f"{sorted(sm.states)}")
+    residual = {s: _relative(stored[s], final[i]) for i, s in enumerate(sm.states)}
+    worst = max(residual, key=residual.get)
+    return condition("final state reproduced", f"max |stored - recomputed| / max(1, |recomputed|) over the states "
+                     f"(worst: {worst})", residual[worst], tolerance, "relative")
+
+
+def compare_objective(J: float, stored: float, tolerance: float) -> dict:
+    return condition("objective reproduced", "J of the result recomputed from the Modelica source by CVODES",
+                     _relative(stored, J), tolerance, "relative")
+
+
+def _compare_numbers(stored, recomputed, where: str, source: str) -> list[tuple[float, str]]:
+    """Pairs (relative difference, key) of two equally shaped dicts of numbers (None: not finite)."""
+    if isinstance(recomputed, dict):
+        if not isinstance(stored, dict) or sorted(stored) != sorted(recomputed):
+            raise CertificateError(f"{source}: {where} has keys {sorted(stored) if isinstance(stored, dict) else stored!r}"
+                                   f", expected {sorted(recomputed)}")
+        return [pair for key in recomputed
+                for pair in _compare_numbers(stored[key], recomputed[key], f"{where}.{key}", source)]
+    finite = recomputed is not None and math.isfinite(recomputed)
+    if not finite:
+        return [(0.0 if stored is None else math.inf, where)]
+    if not isinstance(stored, (int, float)) or isinstance(stored, bool):
+        return [(math.inf, where)]
+    return [(_relative(stored, recomputed), where)]
+
+
+def replay_effort(sm: SymbolicModel, problem: EffortProblem, data: dict, u: np.ndarray, source: str) -> list[dict]:
+    tolerance = agreement_tolerance(problem)
+    ig = effort_integrators(sm, problem)
+    p, r = np.zeros(0), np.zeros(sm.r.numel())
+    edges = problem.interval_edges()
+    start = [sm.input_starts[n] for n in sm.inputs]
+    samples = Samples(sm, ig, np.zeros(sm.x.numel()), edges, lambda k: (u[k], p, r), data["trajectory"]["time"],
+                      (start, p, r))
+    final = samples.final
+    J = float(effort_weights(sm, problem) @ final)
+    conditions = [compare_objective(J, data["objective"], tolerance),
+                  compare_final_state(sm, final, data["final_state"], tolerance, source),
+                  compare_trajectory(samples, data["trajectory"], tolerance, source)]
+    if "metrics" in data:
+        x = dict(zip(sm.states, final))
+        metrics = effort_metrics(x["a"], x["b"], x["c"])
+        trajectory = {"time": samples.times, **{n: samples.column(n)[:, 1] for n in ("MA", "MF")}}
+        metrics["trapezoid"] = trapezoid_metrics(trajectory, edges, u)
+        pairs = _compare_numbers(data["metrics"], metrics, "metrics", source)
+        value, key = max(pairs)
+        conditions.append(condition("metrics reproduced", f"max |stored - recomputed| / max(1, |recomputed|) "
+                                    f"(worst: {key})", value, tolerance, "relative"))
+    return conditions
+
+
+def replay_pulses(sm: SymbolicModel, problem: PulseProblem, data: dict, times, amps, source: str) -> list[dict]:
+    tolerance = agreement_tolerance(problem)
+    train = Train(sm, problem, times, amps)
+    args = lambda k: ([], train.p, train.relations(train.edges[k]))  # noqa: E731
+    before = ([], train.p, train.relations(np.nextafter(0.0, -np.inf)))
+    samples = Samples(sm, train.ig, train.x0, train.edges, args, data["trajectory"]["time"], before)
+    final = samples.final
+    J = float(np.array([problem.weights.get(s, 0.0) for s in sm.states]) @ final)
+    return [compare_objective(J, data["objective"], tolerance),
+            compare_final_state(sm, final, data["final_state"], tolerance, source),
+            compare_trajectory(samples, data["trajectory"], tolerance, source)]

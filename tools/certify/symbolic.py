@@ -1,0 +1,138 @@
+"""The model on the path independent of the FMU and of the optimizer: the Modelica source,
+through pymoca and the compiler's front end, as CasADi expressions, and CVODES integrators of
+state and costate over one segment on which the input and the relations are constant."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ..modelica import flat_model
+from .conditions import CertificateError
+
+INTEGRATOR = {"abstol": 1e-13, "reltol": 1e-12, "max_num_steps": 200000}
+# Longest checkpoint piece, as h * |df/dx|_inf: the backward pass re-integrates the state from
+# the checkpoint at the end of each piece, an unstable direction for decaying states; over a
+# piece of this stiffness the integrator's error grows by at most e^0.5. (One 30 s interval of
+# the effort model, stiffness 30, gave a gradient of 0.653 for a true 5e-6.)
+CHECKPOINT_STIFFNESS = 0.5
+
+
+@dataclass
+class SymbolicModel:
+    name: str
+    t: ca.SX
+    x: ca.SX
+    u: ca.SX
+    p: ca.SX
+    r: ca.SX
+    f: ca.SX
+    z: ca.SX  # exposed algebraic variables
+    tau: ca.SX
+    x0: ca.SX
+    states: list[str]
+    inputs: list[str]
+    parameters: list[str]
+    algebraics: list[str]
+    defaults: dict[str, float]
+    input_starts: dict[str, float]
+    bounds: dict[str, tuple[float, float]]  # min and max the Modelica source declares (parameters, inputs)
+    parameter_checks: list  # the source's asserts on parameters: (message, expression 1 while it holds)
+
+
+@lru_cache(maxsize=4)
+def symbolic_model(model: str) -> SymbolicModel:
+    """The model as CasADi expressions, from modelica/ through pymoca (not from the FMU)."""
+    from fmu_build.explicit import make_explicit
+
+    try:
+        em = make_explicit(flat_model(model))
+    except KeyError as exc:
+        raise CertificateError(str(exc.args[0])) from None
+    declared = em.parameters + em.inputs
+    bounds = {v.name: (-math.inf if v.min is None else float(v.min), math.inf if v.max is None else float(v.max))
+              for v in declared}
+    checks = [(c.assertion.message, c.expr) for c in em.parameter_checks]
+    return SymbolicModel(model, em.t, em.x, em.u, em.p, em.r, em.dx, em.z, em.tau, em.x0,
+                         [v.name for v in em.states], [v.name for v in em.inputs], [v.name for v in em.parameters],
+                         [v.name for v in em.algebraics], {v.name: v.start for v in em.parameters},
+                         {v.name: float(v.start or 0.0) for v in em.inputs}, bounds, checks)
+
+
+def parameter_values(sm: SymbolicModel, overrides: dict) -> dict[str, float]:
+    unknown = set(overrides) - set(sm.parameters)
+    if unknown:
+        raise CertificateError(f"the problem sets parameters {sorted(unknown)} that {sm.name} does not have")
+    return {n: float(overrides.get(n, sm.defaults[n])) for n in sm.parameters}
+
+
+class Integrators:
+    """State forward and state-costate-quadrature backward over one segment [t0, t0 + h],
+    with the input, parameters and relation values held fixed (time scaled to s in [0, 1]).
+
+    Parameters other than `sensitivities` are fixed at `values` before differentiation, so that
+    CasADi simplifies, e.g., MA^pA with pA = 1 (whose symbolic second derivative is 0*inf at 0)."""
+
+    def __init__(self, sm: SymbolicModel, values: dict[str, float], sensitivities: list[str] | None = None,
+                 points: int = 3):
+        t0, h, s = ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("s")
+        nx = sm.x.numel()
+        names = list(sm.inputs if sensitivities is None else sensitivities)
+        free = [n for n in names if n in sm.parameters]
+        fixed = [n for n in sm.parameters if n not in free]
+        fixed_p = ca.vertcat(*[sm.p[sm.parameters.index(n)] for n in fixed]) if fixed else None
+        fixed_v = ca.DM([values[n] for n in fixed]) if fixed else None
+        f = ca.substitute(sm.f, fixed_p, fixed_v) if fixed else sm.f
+        z = ca.substitute(sm.z, fixed_p, fixed_v) if fixed else sm.z
+        self.free = free
+        pf = ca.vertcat(*[sm.p[sm.parameters.index(n)] for n in free]) if free else ca.SX(0, 1)
+        symbols = {**{n: sm.u[i] for i, n in enumerate(sm.inputs)}, **{n: pf[i] for i, n in enumerate(free)}}
+        theta = ca.vertcat(*[symbols[n] for n in names]) if names else ca.SX(0, 1)
+        self.sensitivities = names
+        params = ca.vertcat(t0, h, sm.u, pf, sm.r)
+        lam = ca.SX.sym("lam", nx)
+        f_fwd = ca.substitute(f, sm.t, t0 + s * h)
+        self.forward = ca.integrator("forward", "cvodes", {"x": sm.x, "t": s, "p": params, "ode": h * f_fwd}, 0.0,
+                                     1.0, INTEGRATOR)
+        # backward: sigma = 1 - s runs from the end of the segment to its start
+        f_bwd = ca.substitute(f, sm.t, t0 + (1 - s) * h)
+        H = ca.dot(lam, f_bwd)
+        ode = ca.vertcat(-h * f_bwd, h * ca.gradient(H, sm.x), h * ca.gradient(H, theta))
+        grid = list(np.linspace(0.0, 1.0, points))
+        self.backward = ca.integrator("backward", "cvodes",
+                                      {"x": ca.vertcat(sm.x, lam, ca.SX.sym("q", theta.numel())), "t": s,
+                                       "p": params, "ode": ode}, 0.0, grid, INTEGRATOR)
+        self.nx, self.ntheta, self.grid = nx, theta.numel(), grid
+        t = ca.SX.sym("t")
+        f_t = ca.substitute(f, sm.t, t)
+        self.hamiltonian = ca.Function("H", [t, sm.x, lam, sm.u, pf, sm.r], [ca.dot(lam, f_t)])
+        self.dH_du = ca.Function("dH_du", [t, sm.x, lam, sm.u, pf, sm.r],
+                                 [ca.jacobian(ca.dot(lam, f_t), sm.u) if sm.u.numel() else ca.SX(1, 0)])
+        self.dynamics = ca.Function("f", [t, sm.x, sm.u, pf, sm.r], [f_t])
+        self.state_jacobian = ca.Function("A", [t, sm.x, sm.u, pf, sm.r], [ca.jacobian(f_t, sm.x)])
+        self.algebraics = ca.Function("z", [t, sm.x, sm.u, pf, sm.r], [ca.substitute(z, sm.t, t)])
+
+    def step(self, x0, t0: float, h: float, u, p, r) -> np.ndarray:
+        return np.array(self.forward(x0=x0, p=segment_params(t0, h, u, p, r))["xf"]).ravel()
+
+    def pieces(self, x_a, a: float, b: float, u, p, r) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Checkpoints of the state over [a, b]: edges of pieces no stiffer than
+        CHECKPOINT_STIFFNESS (the Jacobian's norm at both ends), and the state at each edge."""
+        x_b = self.step(x_a, a, b - a, u, p, r)
+        rate = max(np.linalg.norm(np.array(self.state_jacobian(t, x, u, p, r)), np.inf)
+                   for t, x in ((a, x_a), (b, x_b)))
+        m = max(1, int(np.ceil((b - a) * rate / CHECKPOINT_STIFFNESS)))
+        if m == 1:
+            return np.array([a, b]), [np.asarray(x_a, float), x_b]
+        edges = np.linspace(a, b, m + 1)
+        states = [np.asarray(x_a, float)]
+        for s, e in zip(edges[:-1], edges[1:]):
+            states.append(self.step(states[-1], s, e - s, u, p, r))
+        return edges, states
+
+
+def segment_params(t0, h, u, p, r):
+    return np.concatenate([[t0, h], np.atleast_1d(u), p, r])
