@@ -48,8 +48,10 @@ def certify_result(data: dict, fmu_dir: Path | None = None, source: str = "resul
     try:
         return _certify(sm, problem, data, fmu_dir, source)
     except RuntimeError as exc:  # CasADi and CVODES report failures so, and so does the FMU driver
-        first = next((line.strip() for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
-        raise CertificateError(f"{source}: the strategy cannot be simulated: {first[:300]}") from None
+        # CasADi's last line names the solver's return code; the ones before it are call sites
+        last = next((line.strip() for line in reversed(str(exc).splitlines()) if line.strip()), type(exc).__name__)
+        raise CertificateError(f"{source}: the strategy cannot be simulated: {last.split(': ', 1)[-1][:300]}") \
+            from None
 
 
 def _certify(sm, problem, data: dict, fmu_dir: Path | None, source: str) -> dict:

@@ -13,8 +13,8 @@ from .conditions import CertificateError, condition
 from .symbolic import SymbolicModel
 
 # Optimizers keep bounds exactly (L-BFGS-B projects onto them, pulse times are fixed as given);
-# SLSQP meets the interpulse constraints to rounding (measured: within 1e-15 s on the shipped
-# problems and a 40-pulse train: 8e-15 s). Beyond these the strategy is infeasible.
+# SLSQP meets the interpulse constraints to rounding (measured: 8e-15 s on a 40-pulse train with
+# 21 active gaps). Beyond these the strategy is infeasible.
 BOUND_TOLERANCE = 1e-12  # 1/s, 1
 TIME_TOLERANCE = 1e-10  # s
 
@@ -30,7 +30,7 @@ def check_domain(sm: SymbolicModel, values: dict[str, np.ndarray | float], sourc
         if bad.size:
             k = int(bad[0])
             where = f"{name}[{k}]" if array.size > 1 else name
-            raise CertificateError(f"{source}: {where} = {array[k]!r} is outside the domain [{low}, {high}] the "
+            raise CertificateError(f"{source}: {where} = {float(array[k])!r} is outside the domain [{low}, {high}] the "
                                    f"model {sm.name} declares")
     if full_parameters is not None and sm.parameter_checks:
         p = np.array([full_parameters[n] for n in sm.parameters])

@@ -13,11 +13,13 @@ import numpy as np
 from ..modelica import flat_model
 from .conditions import CertificateError
 
-INTEGRATOR = {"abstol": 1e-13, "reltol": 1e-12, "max_num_steps": 200000}
-# Longest checkpoint piece, as h * |df/dx|_inf: the backward pass re-integrates the state from
-# the checkpoint at the end of each piece, an unstable direction for decaying states; over a
-# piece of this stiffness the integrator's error grows by at most e^0.5. (One 30 s interval of
-# the effort model, stiffness 30, gave a gradient of 0.653 for a true 5e-6.)
+# A failing integration raises (one line for the user); CasADi and SUNDIALS print nothing.
+INTEGRATOR = {"abstol": 1e-13, "reltol": 1e-12, "max_num_steps": 200000, "show_eval_warnings": False,
+              "disable_internal_warnings": True}
+# Longest checkpoint piece, as h times the fastest decay rate of the state (-min Re eig df/dx):
+# the backward pass re-integrates the state from the checkpoint at the end of each piece, and
+# backward a decaying mode grows; over such a piece the integrator's error grows by about e^0.5.
+# (One 30 s interval of the effort model, decay rate 1/s, gave a gradient of 0.653 for 5e-6.)
 CHECKPOINT_STIFFNESS = 0.5
 
 
@@ -120,9 +122,9 @@ class Integrators:
 
     def pieces(self, x_a, a: float, b: float, u, p, r) -> tuple[np.ndarray, list[np.ndarray]]:
         """Checkpoints of the state over [a, b]: edges of pieces no stiffer than
-        CHECKPOINT_STIFFNESS (the Jacobian's norm at both ends), and the state at each edge."""
+        CHECKPOINT_STIFFNESS (decay rates at both ends), and the state at each edge."""
         x_b = self.step(x_a, a, b - a, u, p, r)
-        rate = max(np.linalg.norm(np.array(self.state_jacobian(t, x, u, p, r)), np.inf)
+        rate = max(max(0.0, -float(np.min(np.linalg.eigvals(np.array(self.state_jacobian(t, x, u, p, r))).real)))
                    for t, x in ((a, x_a), (b, x_b)))
         m = max(1, int(np.ceil((b - a) * rate / CHECKPOINT_STIFFNESS)))
         if m == 1:
