@@ -59,7 +59,7 @@ def _guess_from(solution):
     """(MA, MF, lambda1, lambda2)(t) of a solved problem, for starting solve_bvp."""
     import numpy as np
 
-    from tools.adjoint import certify_result
+    from tools.certify import certify_result
     from tools.results import solution_to_dict
 
     costate = certify_result(solution_to_dict(solution))["costate"]

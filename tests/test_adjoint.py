@@ -1,4 +1,4 @@
-"""The adjoint module certifies optima, rejects what is not optimal, and refuses bad files."""
+"""The certificate (tools.certify) certifies optima, rejects what is not optimal, and refuses bad files."""
 from __future__ import annotations
 
 import copy
@@ -9,7 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from tools.adjoint import (certify_file, certify_result, effort_costate, pulse_gradient, symbolic_model)
+from tools.certify import certify_file, certify_result
+from tools.certify.effort import effort_costate
+from tools.certify.pulses import pulse_gradient
+from tools.certify.symbolic import symbolic_model
 from tools.api import solve
 from tools.problems import load_problem
 from tools import paths
@@ -46,7 +49,7 @@ def test_rejects_an_optimum_perturbed_by_one_percent(thesis_run, fmu_dir, name):
     data = thesis_run.results[name]
     problem = load_problem(paths.PROBLEMS / f"{name.lower().replace(' ', '_')}.toml")
     perturbed = solve(problem, fmu_dir, strategy=np.array(data["control"]["value"]) * 1.01)
-    certificate = certify_result(solution_to_dict(perturbed))
+    certificate = certify_result(solution_to_dict(perturbed), fmu_dir)
     assert certificate["verdict"] == "fails"
     assert "averaged Hamiltonian gradient (eq. 18)" in failing(certificate)
     assert perturbed.objective < data["objective"]
@@ -104,15 +107,15 @@ def _result_file(tmp_path, data) -> str:
     return str(write_result(data, tmp_path))
 
 
-def _check(path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "tools.cli", "check", str(path), "--no-write"],
-                          capture_output=True, text=True)
+def _check(path, fmu_dir) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "tools.cli", "check", str(path), "--no-write", "--fmu-dir",
+                           str(fmu_dir)], capture_output=True, text=True)
 
 
-def test_check_command_exit_codes(thesis_run, tmp_path):
-    good = _check(thesis_run.directories["J1"] / "result.json")
+def test_check_command_exit_codes(thesis_run, tmp_path, fmu_dir):
+    good = _check(thesis_run.directories["J1"] / "result.json", fmu_dir)
     assert good.returncode == 0 and "HOLDS" in good.stdout
-    bad = _check(thesis_run.directories["no strategy (B = 10)"] / "result.json")
+    bad = _check(thesis_run.directories["no strategy (B = 10)"] / "result.json", fmu_dir)
     assert bad.returncode == 1 and "FAIL" in bad.stdout
 
 
@@ -124,55 +127,55 @@ def test_check_command_exit_codes(thesis_run, tmp_path):
     (lambda d: d["trajectory"].update(time=[t / 2 for t in d["trajectory"]["time"]]), "trajectory runs from"),
     (lambda d: d["problem"]["control"].update(intervals="many"), "[control] intervals: expected integer"),
 ])
-def test_bad_result_files_exit_2_with_a_message(thesis_run, tmp_path, damage, expected):
+def test_bad_result_files_exit_2_with_a_message(thesis_run, tmp_path, fmu_dir, damage, expected):
     data = copy.deepcopy(thesis_run.results["J1"])
     damage(data)
     path = tmp_path / "result.json"
     path.write_text(json.dumps(data))
-    done = _check(path)
+    done = _check(path, fmu_dir)
     assert done.returncode == 2, done.stdout + done.stderr
     assert expected in done.stderr and "Traceback" not in done.stderr
 
 
-def test_non_finite_numbers_and_non_json_exit_2(thesis_run, tmp_path):
+def test_non_finite_numbers_and_non_json_exit_2(thesis_run, tmp_path, fmu_dir):
     data = copy.deepcopy(thesis_run.results["J1"])
     data["objective"] = float("nan")
     path = tmp_path / "nan.json"
     path.write_text(json.dumps(data))  # Python writes NaN, which JSON readers may accept
-    done = _check(path)
+    done = _check(path, fmu_dir)
     assert done.returncode == 2 and "objective: expected a finite number" in done.stderr
     path.write_text("{ not json")
-    done = _check(path)
+    done = _check(path, fmu_dir)
     assert done.returncode == 2 and "not valid JSON (line 1" in done.stderr
 
 
-def test_pulse_result_from_the_other_model_is_refused(bakir_run, tmp_path):
+def test_pulse_result_from_the_other_model_is_refused(bakir_run, tmp_path, fmu_dir):
     data = copy.deepcopy(bakir_run.results["pulse times"])
     data["problem"]["model"]["name"] = "ThreeCompartment"
     path = tmp_path / "result.json"
     path.write_text(json.dumps(data))
-    done = _check(path)
+    done = _check(path, fmu_dir)
     assert done.returncode == 2 and "is for DingForceFatigue" in done.stderr
 
 
-def test_certificate_is_written_into_the_result_file(thesis_run, tmp_path):
+def test_certificate_is_written_into_the_result_file(thesis_run, tmp_path, fmu_dir):
     data = copy.deepcopy(thesis_run.results["J2"])
     data.pop("certificate")
     path = write_result(data, tmp_path)
-    certificate = certify_file(path)
+    certificate = certify_file(path, fmu_dir=fmu_dir)
     assert json.loads(path.read_text())["certificate"]["verdict"] == certificate["verdict"] == "holds"
 
 
-def test_costate_is_independent_of_the_fmu(monkeypatch, thesis_run):
-    """The symbolic path never opens an FMU: it works with the FMU directory gone."""
+def test_costate_is_independent_of_the_fmu(monkeypatch, thesis_run, fmu_dir):
+    """The symbolic path never opens an FMU (only reads its bytes for the SHA-256)."""
     import tools.fmu_driver as driver
 
     def refuse(*args, **kwargs):
-        raise AssertionError("the adjoint module opened an FMU")
+        raise AssertionError("the certificate opened an FMU")
 
     monkeypatch.setattr(driver.FmuFile, "__init__", refuse)
     data = thesis_run.results["J1"]
-    certificate = certify_result(data)
+    certificate = certify_result(data, fmu_dir)
     assert certificate["verdict"] == "holds"
 
 
