@@ -85,7 +85,7 @@ def _certify(sm, problem, data: dict, fmu_dir: Path | None, source: str) -> dict
             certificate.update(details)
     else:
         conditions += replay_pulses(sm, problem, data, times, amps, source)
-        optimality, details = pulse_conditions(sm, problem, times, amps, fmu_path, data["status"])
+        optimality, details = pulse_conditions(sm, problem, times, amps, fmu_path)
         conditions += optimality
         certificate.update(details)
     certificate["verdict"] = verdict(conditions)

@@ -7,7 +7,7 @@ import numpy as np
 
 from ..problems import EffortProblem
 from ..published import THESIS_TABLE, THESIS_WEIGHTS, thesis_metrics
-from .conditions import condition, verdict
+from .conditions import CertificateError, condition
 from .symbolic import Integrators, SymbolicModel, parameter_values, segment_params
 
 # Relative first-order effect on J of the residual of eq. 18 (see _effort_scale). The optimizer
@@ -154,7 +154,9 @@ def published_effort(problem: EffortProblem, J: float, verdict_: str) -> dict | 
 
 def unbounded_conditions(sm: SymbolicModel, problem: EffortProblem, data: dict) -> list[dict]:
     evidence = data.get("evidence") or {}
-    efforts = evidence.get("efforts", [])
+    efforts = evidence.get("efforts", []) if isinstance(evidence, dict) else None
+    if not isinstance(efforts, list) or not all(isinstance(b, (int, float)) and np.isfinite(b) for b in efforts):
+        raise CertificateError("evidence.efforts: expected a list of finite efforts in 1/s")
     ig = effort_integrators(sm, problem)
     values = [effort_objective(sm, problem, np.full(problem.intervals, b), ig) for b in efforts]
     growing = len(values) >= 2 and all(b > a for a, b in zip(values, values[1:]))

@@ -34,10 +34,11 @@ def check_domain(sm: SymbolicModel, values: dict[str, np.ndarray | float], sourc
                                    f"model {sm.name} declares")
     if full_parameters is not None and sm.parameter_checks:
         p = np.array([full_parameters[n] for n in sm.parameters])
-        for message, expr in sm.parameter_checks:
-            holds = np.array(ca.Function("check", [sm.p], [expr])(p)).ravel()
-            if np.any(holds < 0.5):
-                raise CertificateError(f"{source}: the strategy breaks the model's assert: {message}")
+        for message, element, expr in sm.parameter_checks:
+            if float(ca.Function("check", [sm.p], [expr])(p)) < 0.5:
+                index = element[element.find("["):] if "[" in element else ""
+                raise CertificateError(f"{source}: the strategy breaks the model's assert{' ' + index if index else ''}: "
+                                       f"{message}")
 
 
 def effort_constraints(problem: EffortProblem, u: np.ndarray) -> list[dict]:

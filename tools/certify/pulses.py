@@ -93,8 +93,8 @@ def _jump_of(sm: SymbolicModel, jumps: dict, pulse: int) -> float:
     return 0.0
 
 
-def pulse_conditions(sm: SymbolicModel, problem: PulseProblem, times, amps, fmu_path: Path | None,
-                     status: str) -> tuple[list[dict], dict]:
+def pulse_conditions(sm: SymbolicModel, problem: PulseProblem, times, amps,
+                     fmu_path: Path | None) -> tuple[list[dict], dict]:
     """The optimality conditions, and the gradient data for the certificate. `fmu_path`: the
     project's build of the result's FMU for the finite-difference cross-check, or None."""
     J, d_t, d_a = pulse_gradient(sm, problem, times, amps)

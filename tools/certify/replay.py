@@ -15,9 +15,9 @@ from .pulses import Train
 from .symbolic import Integrators, SymbolicModel
 
 # Relative agreement a stored number must reach, per unit of the FMU integrator's tolerance
-# (solver.tolerance, 1e-10 by default). Measured on honest results at 1e-10: objective 1e-12,
-# final state 3e-11, metrics 1e-12, trajectory samples 5e-10 (effort, j1) and 3e-9 (pulses,
-# bakir_times; the FMU steps across each pulse). A tampered number (MA x 1.5) is off by 0.5.
+# (solver.tolerance, 1e-10 by default: 1e-7). Measured on honest results at 1e-10 (objective,
+# final state, trajectory, metrics): j1 3e-10, 1e-9, 1e-9, 1.2e-9; bakir_times 2e-10, 2e-10,
+# 4e-10; 40 pulses over 1 s 4e-11, 2e-10, 3e-10. A tampered number (MA x 1.5) is off by 0.5.
 AGREEMENT_PER_TOLERANCE = 1e3
 AGREEMENT_FLOOR = 1e-8
 
@@ -75,7 +75,7 @@ def _relative(stored, replayed) -> float:
     return abs(stored - replayed) / max(1.0, abs(replayed))
 
 
-def compare_trajectory(samples: Samples, trajectory: dict, tolerance: float, source: str) -> dict:
+def compare_trajectory(samples: Samples, trajectory: dict, tolerance: float) -> dict:
     worst = (0.0, "", 0)
     for name, column in trajectory.items():
         if name == "time":
@@ -135,7 +135,7 @@ def replay_effort(sm: SymbolicModel, problem: EffortProblem, data: dict, u: np.n
     J = float(effort_weights(sm, problem) @ final)
     conditions = [compare_objective(J, data["objective"], tolerance),
                   compare_final_state(sm, final, data["final_state"], tolerance, source),
-                  compare_trajectory(samples, data["trajectory"], tolerance, source)]
+                  compare_trajectory(samples, data["trajectory"], tolerance)]
     if "metrics" in data:
         x = dict(zip(sm.states, final))
         metrics = effort_metrics(x["a"], x["b"], x["c"])
@@ -158,4 +158,4 @@ def replay_pulses(sm: SymbolicModel, problem: PulseProblem, data: dict, times, a
     J = float(np.array([problem.weights.get(s, 0.0) for s in sm.states]) @ final)
     return [compare_objective(J, data["objective"], tolerance),
             compare_final_state(sm, final, data["final_state"], tolerance, source),
-            compare_trajectory(samples, data["trajectory"], tolerance, source)]
+            compare_trajectory(samples, data["trajectory"], tolerance)]

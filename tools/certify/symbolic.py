@@ -42,7 +42,7 @@ class SymbolicModel:
     defaults: dict[str, float]
     input_starts: dict[str, float]
     bounds: dict[str, tuple[float, float]]  # min and max the Modelica source declares (parameters, inputs)
-    parameter_checks: list  # the source's asserts on parameters: (message, expression 1 while it holds)
+    parameter_checks: list  # the source's asserts on parameters: (message, element, expression 1 while it holds)
 
 
 @lru_cache(maxsize=4)
@@ -57,7 +57,7 @@ def symbolic_model(model: str) -> SymbolicModel:
     declared = em.parameters + em.inputs
     bounds = {v.name: (-math.inf if v.min is None else float(v.min), math.inf if v.max is None else float(v.max))
               for v in declared}
-    checks = [(c.assertion.message, c.expr) for c in em.parameter_checks]
+    checks = [(c.assertion.message, c.element, c.expr) for c in em.parameter_checks]
     return SymbolicModel(model, em.t, em.x, em.u, em.p, em.r, em.dx, em.z, em.tau, em.x0,
                          [v.name for v in em.states], [v.name for v in em.inputs], [v.name for v in em.parameters],
                          [v.name for v in em.algebraics], {v.name: v.start for v in em.parameters},
