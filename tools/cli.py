@@ -123,10 +123,10 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, required=True, help="directory for result.json and trajectory.csv")
     s.add_argument("--report", type=Path, default=None, help="also write a PDF report")
     s.set_defaults(handler=cmd_solve)
-    c = sub.add_parser("check", help="check the necessary optimality conditions of a result file")
+    c = sub.add_parser("check", help="check a result file: feasible, reproduced, necessary conditions of optimality")
     c.add_argument("result", type=Path)
     c.add_argument("--no-write", action="store_true", help="do not add the certificate to the result file")
-    c.add_argument("--fmu-dir", dest="check_fmu_dir", type=Path, default=None,
+    c.add_argument("--fmu-dir", dest="check_fmu_dir", type=Path, default=None, metavar="DIR",
                    help="the project's FMUs to match the result's SHA-256 against (default build/fmus)")
     c.set_defaults(handler=cmd_check)
     r = sub.add_parser("reproduce", help="reproduce the tables of a seed document")
