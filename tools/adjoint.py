@@ -432,9 +432,9 @@ def _time_kkt(problem: PulseProblem, times: np.ndarray, d_t: np.ndarray):
     A = np.zeros((n - 1, len(active)))
     for col, i in enumerate(active):
         if i >= 1:
-            A[i - 1, col] += 1.0  # t_{i+1} ends gap i
+            A[i - 1, col] -= 1.0  # gap i starts at times[i] (row i - 1): dg_i/dt = -1
         if i <= n - 2:
-            A[i, col] -= 1.0  # gap i+1 ... starts at t_{i+2}
+            A[i, col] += 1.0  # gap i ends at times[i + 1] (row i): dg_i/dt = +1
     grad = d_t[1:]
     if active:
         mu, *_ = np.linalg.lstsq(A, -grad, rcond=None)
