@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-rumoca = pytest.importorskip("rumoca")
+import rumoca  # noqa: E402  a test dependency (pyproject.toml): missing, the tests fail rather than skip
 
 PACKAGE = Path(__file__).resolve().parents[1] / "modelica" / "MuscleFatigue"
 RTOL = ATOL = 1e-12
