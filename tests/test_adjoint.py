@@ -87,17 +87,29 @@ def test_costate_gradient_of_effort_matches_fmu_finite_differences(thesis_run, f
 
 
 def test_costate_gradient_of_pulses_matches_fmu_finite_differences(bakir_run):
+    # measured max |costate - differences| / max |differences|: 6.9e-9, 5.5e-9 and 1.1e-7 (at the
+    # optimum the time gradients are ~0, so the amplitudes' differences set the scale)
     for name in ("published: initial", "published: MATLAB active-set", "pulse times"):
-        condition = next(c for c in bakir_run.results[name]["certificate"]["conditions"]
-                         if c["name"] == "costate gradient = FMU finite differences")
-        assert condition["residual"] <= 1e-5, name
+        gradient = bakir_run.results[name]["certificate"]["gradient"]
+        costate = np.concatenate([gradient["times"][1:], gradient["amplitudes"]])
+        fd = np.array(gradient["fmu_differences"])
+        assert costate.shape == fd.shape == (15,), name
+        assert np.max(np.abs(costate - fd)) <= 1e-6 * np.max(np.abs(fd)), name
 
 
 def test_pulse_time_gradient_signs_follow_theorem_2_4(bakir_run):
-    """At the MATLAB active-set train every pulse wants to move later (all dJ/dt_i > 0 but one)."""
+    """At the MATLAB active-set train pulses 2-5 and 8 want to move later, 6 and 7 earlier: the
+    costate's dJ/dt_i against differences of the independent reference integration."""
+    import reference_models as ref
+
     data = bakir_run.results["published: MATLAB active-set"]
     d_t = np.array(data["certificate"]["gradient"]["times"][1:])
     assert np.max(np.abs(d_t)) > 10.0  # N/s: far from stationary
+    times = np.array(data["pulses"]["times"])
+    force = lambda ts: ref.ding(ts, [1.0] * 8, 0.4, np.array([0.4]))[0, 1]  # noqa: E731
+    fd = np.array([(force(times + 1e-6 * np.eye(8)[i]) - force(times - 1e-6 * np.eye(8)[i])) / 2e-6 for i in range(1, 8)])
+    assert list(np.sign(d_t)) == [1, 1, 1, 1, -1, -1, 1] == list(np.sign(fd))
+    assert d_t == pytest.approx(fd, rel=1e-7)  # measured: 5e-9
 
 
 def _result_file(tmp_path, data) -> str:

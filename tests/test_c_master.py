@@ -1,6 +1,7 @@
 """A plain C master (no Python) runs the FMI 2.0 FMUs and gets the same numbers as fmpy."""
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -18,6 +19,14 @@ def master(tmp_path_factory) -> Path:
     exe = tmp_path_factory.mktemp("master") / "fmi2_cosim_master"
     subprocess.run(["cc", "-std=c99", "-Wall", "-o", str(exe), str(MASTER_SOURCE), "-ldl"], check=True)
     return exe
+
+
+def _valgrind():
+    """The leak tests need valgrind, which the set-up installs (Makefile APT_PACKAGES): in CI
+    (CI=true) its absence fails the test; elsewhere the test is skipped with the reason."""
+    if shutil.which("valgrind") is None:
+        reason = "valgrind is not installed (make system-deps installs it)"
+        pytest.fail(reason) if os.environ.get("CI") == "true" else pytest.skip(reason)
 
 
 def _binary(path: Path) -> tuple[Path, str, dict]:
@@ -58,8 +67,8 @@ def test_c_master_gets_the_sanity_force_from_the_ding_fmu(master, fmu):
     assert round(force, 2) == 292.57
 
 
-@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
 def test_thousand_instantiate_free_cycles_leak_nothing(master, fmu):
+    _valgrind()
     so, guid, _ = _binary(fmu("DingForceFatigue", 2))
     done = subprocess.run(["valgrind", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect",
                            "--error-exitcode=3", "-q", str(master), "--cycles", "1000", str(so), guid],
@@ -68,8 +77,8 @@ def test_thousand_instantiate_free_cycles_leak_nothing(master, fmu):
     assert done.stdout.strip() == "cycles 1000"
 
 
-@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
 def test_a_full_simulation_is_clean_under_valgrind(master, fmu):
+    _valgrind()
     so, guid, vr = _binary(fmu("DingForceFatigue", 2))
     done = subprocess.run(["valgrind", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect",
                            "--error-exitcode=3", "-q", str(master), str(so), guid, "file:///tmp/", "0.4", "0.01",

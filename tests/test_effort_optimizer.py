@@ -21,8 +21,9 @@ def test_optimum_agrees_with_independent_collocation(thesis_run, name):
     data = thesis_run.results[name]
     assert data["status"] == "converged"
     reference, _ = solve_collocation(THESIS_WEIGHTS[name])
-    # J = 0 for the J3 family (B = 0 is optimal with B >= 0): there the comparison is absolute
-    assert data["objective"] == pytest.approx(reference, rel=1e-4, abs=1e-4)
+    # J = 0 for the J3 family (B = 0 is optimal with B >= 0): there the comparison is absolute.
+    # Measured: at most 2.1e-11 relative (J1 2MA), and 2.7e-9 absolute for J3 (IPOPT's barrier)
+    assert data["objective"] == pytest.approx(reference, rel=1e-9, abs=1e-8)
 
 
 def test_objective_with_exponents_agrees_with_collocation(fmu_dir):

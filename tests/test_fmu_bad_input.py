@@ -57,12 +57,13 @@ def test_step_that_does_not_start_where_the_last_ended_is_refused(three):
 
 def test_communication_point_drifted_by_rounding_is_accepted(three):
     three.init(stop=30.0)
+    three.set_values(["B"], [10.0])
     t = 0.0
     for _ in range(10):
         three.step(t, 0.1)
         t = t + 0.1
     three.step(1.0000000000000002, 0.1)  # 10 * 0.1 != 1.0 in binary; both must work
-    assert three.get("c")[0] == pytest.approx(0.0)
+    assert three.get("c")[0] == pytest.approx(11.0, rel=1e-12)  # int B dt over 1.1 s, no step lost
 
 
 def test_step_past_the_stop_time_is_refused(three):
