@@ -1,6 +1,7 @@
 """Shared fixtures: the FMUs are built once per test session, from the Modelica sources."""
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -14,10 +15,13 @@ MODELICA = ROOT / "modelica" / "MuscleFatigue"
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
+    """A fresh build; or, with $FATIGUE_OPT_FMUS (make mutants shares one build), that
+    directory, rebuilt there unless its stamp matches the sources and the compiler."""
     from fmu_build.build import build_package
 
-    out = tmp_path_factory.mktemp("fmus")
-    build_package(MODELICA, out, force=True)
+    shared = os.environ.get("FATIGUE_OPT_FMUS")
+    out = Path(shared) if shared else tmp_path_factory.mktemp("fmus")
+    build_package(MODELICA, out, force=not shared)
     return out
 
 
