@@ -104,16 +104,21 @@ def bakir_reference(bakir_run) -> dict:
     return out
 
 
+def report_text(run, directory) -> str:
+    """The text of a reproduction report, whitespace folded (table cells wrap)."""
+    path = directory / f"{run.name}.pdf"
+    write_reproduction_report(run, path)
+    return " ".join(" ".join(p.extract_text() for p in PdfReader(str(path)).pages).split())
+
+
 @pytest.fixture(scope="module")
-def pdf_text(thesis_run, bakir_run, tmp_path_factory) -> dict[str, str]:
-    """The text of both reproduction reports, whitespace folded (table cells wrap)."""
-    directory = tmp_path_factory.mktemp("pdf")
-    texts = {}
-    for run in (thesis_run, bakir_run):
-        path = directory / f"{run.name}.pdf"
-        write_reproduction_report(run, path)
-        texts[run.name] = " ".join(" ".join(p.extract_text() for p in PdfReader(str(path)).pages).split())
-    return texts
+def thesis_pdf(thesis_run, tmp_path_factory) -> str:
+    return report_text(thesis_run, tmp_path_factory.mktemp("pdf"))
+
+
+@pytest.fixture(scope="module")
+def bakir_pdf(bakir_run, tmp_path_factory) -> str:
+    return report_text(bakir_run, tmp_path_factory.mktemp("pdf"))
 
 
 def markdown_rows(path) -> dict[str, dict[str, str]]:
@@ -194,8 +199,8 @@ def test_thesis_summary_prints_the_recomputed_numbers(thesis_run, thesis_referen
     assert rows["J1"]["J pub at most"] == "1808.435"
 
 
-def test_thesis_report_prints_the_recomputed_numbers(thesis_reference, pdf_text):
-    text = pdf_text["thesis"]
+def test_thesis_report_prints_the_recomputed_numbers(thesis_reference, thesis_pdf):
+    text = thesis_pdf
     for name, (weights, published) in TABLE.items():
         expected = thesis_reference[name]
         metrics = [expected["metrics"][k] for k in KEYS]
@@ -216,10 +221,10 @@ def test_thesis_report_prints_the_recomputed_numbers(thesis_reference, pdf_text)
     assert "J1 2261.5611 -713.65789 1808.435 holds" in text
 
 
-def test_thesis_report_problem_pages_print_the_recomputed_numbers(thesis_reference, pdf_text):
+def test_thesis_report_problem_pages_print_the_recomputed_numbers(thesis_reference, thesis_pdf):
     """Each problem's page: 'The numbers', this strategy against the baseline (rebased to the
     problem's weights) and the published row."""
-    text = pdf_text["thesis"]
+    text = thesis_pdf
     base = thesis_reference[BASELINE]["metrics"]
     for name, (weights, published) in TABLE.items():
         if name == BASELINE:
@@ -234,9 +239,9 @@ def test_thesis_report_problem_pages_print_the_recomputed_numbers(thesis_referen
         assert shows(ratio[0], expected["metrics"]["a_over_bc"], 6) and shows(ratio[1], base["a_over_bc"], 6)
 
 
-def test_bakir_summary_and_report_print_the_recomputed_forces(bakir_run, bakir_reference, pdf_text):
+def test_bakir_summary_and_report_print_the_recomputed_forces(bakir_run, bakir_reference, bakir_pdf):
     rows = markdown_rows(bakir_run.out_dir / "bakir_summary.md")
-    printed = re.findall(r"(–|\d+\.\d+) (\d+\.\d{4}) 0\.0, ", pdf_text["bakir"])
+    printed = re.findall(r"(–|\d+\.\d+) (\d+\.\d{4}) 0\.0, ", bakir_pdf)
     assert len(printed) == len(rows) == len(TRAINS) + len(OPTIMIZED)
     for (name, cells), (pdf_published, pdf_force) in zip(rows.items(), printed):
         force, published = bakir_reference[name], TRAINS.get(name, (None, None))[1]
@@ -246,5 +251,5 @@ def test_bakir_summary_and_report_print_the_recomputed_forces(bakir_run, bakir_r
     active = rows["MATLAB active-set"]
     # published 315.6880 against 315.6253 through the model: the printed columns differ
     assert (active["F(T) published (N)"], active["F(T) by the FMU (N)"]) == ("315.69", "315.6253")
-    assert "315.69 315.6253 0.0, 45.0" in pdf_text["bakir"]
+    assert "315.69 315.6253 0.0, 45.0" in bakir_pdf
     assert rows["MATLAB SQP"]["F(T) by the FMU (N)"] == "310.2114"  # printed 315.65 by the paper

@@ -1,0 +1,243 @@
+"""make mutants: plant small bugs one at a time and check that the tests catch each.
+
+Each mutant is (file, exact old snippet, new snippet, the tests that must catch it). It is
+applied in a temporary copy of the repository (the working tree is never touched); the named
+tests run there with PYTHONPATH set to the copy, and the copy is discarded. A mutant is killed
+when its tests fail, survives when they pass. The run fails (exit 1) when any mutant survives,
+when a snippet is not found exactly once (a stale mutant), or when its tests cannot run.
+
+The FMUs are built once and shared (FATIGUE_OPT_FMUS) by every mutant outside fmu_build/ and
+modelica/; a mutant there builds its own in its copy.
+
+    python tests/mutants.py [--list] [WORD ...]     # only the mutants whose name contains a WORD
+Not collected by pytest (no test_ prefix); not part of `make test`.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "out", "__pycache__", ".pytest_cache", "*.unzipped")
+TIMEOUT = 1200  # s per mutant
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    file: str
+    old: str
+    new: str
+    tests: tuple[str, ...]  # pytest arguments: files and -k expressions
+
+    @property
+    def rebuilds_fmus(self) -> bool:
+        return self.file.startswith(("fmu_build/", "modelica/"))
+
+
+def m(name, file, old, new, *tests) -> Mutant:
+    return Mutant(name, file, old, new, tests)
+
+
+PINNED = "tests/test_pinned_tables.py"
+BINDING = "tests/test_certificate_binding.py"
+METRICS = "tests/test_pinned_metrics.py"
+
+MUTANTS = [
+    # -- the tables print the published values in the recomputed columns ----------------------
+    m("thesis summary: published a, b, c, ratios in the recomputed columns", "tools/reproduce.py",
+      "cells += [_number(p[k]), _number(q[k])]", "cells += [_number(p[k]), _number(p[k])]",
+      PINNED, "-k", "thesis_summary"),
+    m("thesis PDF: published a, b, c in the recomputed columns", "tools/report.py",
+      'for k in ("a", "b", "c") for v in (p[k], q[k])]', 'for k in ("a", "b", "c") for v in (p[k], p[k])]',
+      PINNED, "-k", "thesis_report_prints"),
+    m("thesis PDF: published ratios in the recomputed columns", "tools/report.py",
+      'for k in ("a_over_b", "a_over_c", "a_over_bc") for v in (p[k], q[k])]',
+      'for k in ("a_over_b", "a_over_c", "a_over_bc") for v in (p[k], p[k])]',
+      PINNED, "-k", "thesis_report_prints"),
+    m("Bakir summary: published F(T) in the recomputed column", "tools/reproduce.py",
+      "{_number(r['published_F'], 5)} | {r['F']:.4f} |", "{_number(r['published_F'], 5)} | {r['published_F'] or r['F']:.4f} |",
+      PINNED, "-k", "bakir_summary"),
+    m("Bakir PDF: published F(T) in the recomputed column", "tools/report.py",
+      '_num(r["published_F"], 5), _num(r["F"], 7),', '_num(r["published_F"], 5), _num(r["published_F"] or r["F"], 7),',
+      PINNED, "-k", "bakir_summary"),
+    m("Bakir rows: F(T) is the objective (wrong for the weighted problem)", "tools/reproduce.py",
+      '"published_F": None, "F": data["final_state"]["F"],', '"published_F": None, "F": data["objective"],',
+      PINNED, "-k", "bakir_row_forces"),
+    # -- numbers behind the tables --------------------------------------------------------------
+    m("published-strategy bound loses /T (reproduction table)", "tools/reproduce.py",
+      'published["c"] ** 2 / t_final)', 'published["c"] ** 2)', PINNED, "-k", "bound_of_j1"),
+    m("J of the baseline from c instead of int B^2", "tools/reproduce.py",
+      'baseline["metrics"], baseline["final_state"]["e"])', 'baseline["metrics"], baseline["final_state"]["c"])',
+      PINNED, "-k", "row_numbers and J1"),
+    m("problem page: the baseline's metrics as this strategy's", "tools/report.py",
+      'row = [METRIC_LABELS[key], _num(data["metrics"].get(key))]',
+      'row = [METRIC_LABELS[key], _num((baseline or data)["metrics"].get(key))]', PINNED, "-k", "problem_pages"),
+    m("MF's terminal weight with the wrong sign", "tools/effort.py",
+      '"bP": -w["MF"]', '"bP": w["MF"]', PINNED, "-k", "row_numbers and J2"),
+    m("a/(b c) 4 % off", "tools/solution.py",
+      '"a_over_bc": a / (b * c) if', '"a_over_bc": 1.04 * a / (b * c) if', METRICS, "-k", "not stored"),
+    m("a/b computed as a/c", "tools/solution.py",
+      '"a_over_b": a / b if b else', '"a_over_b": a / c if b and c else', METRICS, "-k", "not stored"),
+    m("thesis' trapezoid replaced by a left Riemann sum", "tools/solution.py",
+      'effort_metrics(float(np.trapezoid(trajectory["MA"], t)), float(np.trapezoid(trajectory["MF"], t)), c)',
+      'effort_metrics(float(np.sum(np.diff(t) * np.asarray(trajectory["MA"])[:-1])), '
+      'float(np.sum(np.diff(t) * np.asarray(trajectory["MF"])[:-1])), c)', METRICS, "-k", "not stored"),
+    # -- optimizers ---------------------------------------------------------------------------
+    m("interpulse constraint at half the minimum interval", "tools/pulses.py",
+      "return np.diff(times) - gap", "return np.diff(times) - gap / 2", BINDING, "-k", "minimum_interval_is_certified"),
+    m("upper bound on B ignored by the optimizer", "tools/effort.py",
+      "None if problem.upper is None else upper)] * n", "None)] * n", BINDING, "-k", "binding_upper_bound_is_certified"),
+    # -- command line -------------------------------------------------------------------------
+    m("check always exits 0", "tools/cli.py",
+      'return EXIT_OK if certificate["verdict"] == "holds" else EXIT_FAILED', "return EXIT_OK",
+      BINDING, "-k", "tampered"),
+    # -- FMU runtime and models (each builds its own FMUs) ----------------------------------------
+    m("FMU: NaN check on inputs only (not on parameters)", "fmu_build/runtime/fmu_core.c",
+      'if (!isfinite(x)) return core_fail(inst, ST_ERROR, "%s: value %g for %s is not finite"',
+      'if (v->kind == VK_INPUT && !isfinite(x)) return core_fail(inst, ST_ERROR, "%s: value %g for %s is not finite"',
+      "tests/test_pinned_fmu_nan.py"),
+    m("FMU: Model Exchange states not checked for NaN", "fmu_build/runtime/fmu_core.c",
+      "        if (!isfinite(x[i]))\n            return core_fail(inst, ST_ERROR, \"SetContinuousStates",
+      "        if (0 && !isfinite(x[i]))\n            return core_fail(inst, ST_ERROR, \"SetContinuousStates",
+      "tests/test_pinned_fmu_nan.py", "-k", "states_and_time"),
+    m("ThreeCompartment: fatigue rate F 1 % off", "modelica/MuscleFatigue/ThreeCompartment.mo",
+      'F(unit="1/s", min=0) = 0.0206', 'F(unit="1/s", min=0) = 0.020806',
+      "tests/test_published_baselines.py", "-k", "constant_effort"),
+    m("Ding: tau2*beta dropped from the force decay (seen by the second front end)",
+      "modelica/MuscleFatigue/DingForceFatigue.mo",
+      "der(F) = A*beta - F/(tau1 + tau2*beta);", "der(F) = A*beta - F/(tau1 + tau2);",
+      "tests/test_frontend_rumoca.py", "-k", "sanity_force"),
+]
+
+# The certificate (tools/adjoint.py) is being rewritten (issue 9): these are written against the
+# code before that rewrite and are to be re-targeted once it merges.
+ADJOINT_MUTANTS = [
+    m("certificate: objective compared with itself (effort)", "tools/adjoint.py",
+      'abs(J - data["objective"]) / max(1.0, abs(J)), OBJECTIVE_TOLERANCE, "relative"),\n'
+      '        _condition("averaged Hamiltonian gradient (eq. 18)",',
+      'abs(J - J) / max(1.0, abs(J)), OBJECTIVE_TOLERANCE, "relative"),\n'
+      '        _condition("averaged Hamiltonian gradient (eq. 18)",', BINDING, "-k", "tampered and upper"),
+    m("certificate: objective compared with itself (pulses)", "tools/adjoint.py",
+      'abs(J - data["objective"]) / max(1.0, abs(J)), OBJECTIVE_TOLERANCE, "relative"),\n'
+      '        _condition("costate gradient = FMU finite differences",',
+      'abs(J - J) / max(1.0, abs(J)), OBJECTIVE_TOLERANCE, "relative"),\n'
+      '        _condition("costate gradient = FMU finite differences",', BINDING, "-k", "tampered and gap"),
+    m("certificate: effort tolerance widened 100x", "tools/adjoint.py",
+      "EFFORT_TOLERANCE = 1e-5", "EFFORT_TOLERANCE = 1e-3", BINDING, "-k", "effort_perturbation_ladder"),
+    m("certificate: pulse tolerance widened 100x", "tools/adjoint.py",
+      "PULSE_TOLERANCE = 1e-5", "PULSE_TOLERANCE = 1e-3", BINDING, "-k", "pulse_perturbation_ladder"),
+    m("certificate: KKT multipliers with the wrong sign", "tools/adjoint.py",
+      "mu, *_ = np.linalg.lstsq(A, -grad, rcond=None)", "mu, *_ = np.linalg.lstsq(A, grad, rcond=None)",
+      BINDING, "-k", "minimum_interval_is_certified"),
+    m("certificate: interpulse constraint gradients with the wrong sign (the bug fixed in 141063c)",
+      "tools/adjoint.py",
+      "            A[i - 1, col] -= 1.0  # gap i starts at times[i] (row i - 1): dg_i/dt = -1\n"
+      "        if i <= n - 2:\n            A[i, col] += 1.0",
+      "            A[i - 1, col] += 1.0  # gap i starts at times[i] (row i - 1): dg_i/dt = -1\n"
+      "        if i <= n - 2:\n            A[i, col] -= 1.0", BINDING, "-k", "minimum_interval_is_certified"),
+    m("certificate: negative multipliers accepted", "tools/adjoint.py",
+      "max(0.0, -float(np.min(multipliers)))", "max(0.0, float(np.min(multipliers)))",
+      BINDING, "-k", "minimum_interval_is_certified"),
+    m("certificate: upper-bound residual with the wrong sign", "tools/adjoint.py",
+      "residual[at_upper] = np.maximum(0.0, -mean[at_upper])", "residual[at_upper] = np.maximum(0.0, mean[at_upper])",
+      BINDING, "-k", "binding_upper_bound_is_certified"),
+    m("certificate: lower-bound residual with the wrong sign", "tools/adjoint.py",
+      "residual[at_lower] = np.maximum(0.0, mean[at_lower])", "residual[at_lower] = np.maximum(0.0, -mean[at_lower])",
+      "tests/test_adjoint.py", "-k", "certifies_every_thesis_optimum and J3"),
+    m("certificate: published-strategy bound loses /T", "tools/adjoint.py",
+      'wb * m["c"] ** 2 / problem.t_final', 'wb * m["c"] ** 2', PINNED, "-k", "bound_of_j1"),
+    m("certificate: pulse jump term with the wrong sign", "tools/adjoint.py",
+      "jumps[j] = float(lam @ (f_before - f_after))", "jumps[j] = float(lam @ (f_after - f_before))",
+      BINDING, "-k", "minimum_interval_is_certified"),
+]
+
+ALL = MUTANTS + ADJOINT_MUTANTS
+
+
+def apply(mutant: Mutant, copy: Path) -> str | None:
+    """Plant the mutant in the copy; the reason it cannot be planted, if any."""
+    path = copy / mutant.file
+    if not path.is_file():
+        return f"{mutant.file} does not exist"
+    text = path.read_text()
+    count = text.count(mutant.old)
+    if count != 1:
+        return f"the old snippet occurs {count} times in {mutant.file} (expected once): stale mutant"
+    path.write_text(text.replace(mutant.old, mutant.new))
+    return None
+
+
+def shared_fmus(directory: Path) -> Path:
+    """The FMUs of the unmutated sources, built once."""
+    code = "import sys; from fmu_build.build import build_package; from tools import paths; " \
+           "build_package(paths.MODELICA, sys.argv[1])"
+    subprocess.run([sys.executable, "-c", code, str(directory)], cwd=ROOT, check=True,
+                   env={**os.environ, "PYTHONPATH": str(ROOT)})
+    return directory
+
+
+def run(mutant: Mutant, scratch: Path, fmus: Path) -> tuple[str, str, float]:
+    """(killed | survived | error, detail, seconds) of one mutant."""
+    started = time.perf_counter()
+    copy = scratch / "repo"
+    shutil.rmtree(copy, ignore_errors=True)
+    shutil.copytree(ROOT, copy, ignore=IGNORE)
+    try:
+        problem = apply(mutant, copy)
+        if problem:
+            return "error", problem, 0.0
+        env = {**os.environ, "PYTHONPATH": str(copy), "QT_QPA_PLATFORM": "offscreen"}
+        env.pop("FATIGUE_OPT_FMUS", None)
+        if not mutant.rebuilds_fmus:
+            env["FATIGUE_OPT_FMUS"] = str(fmus)
+        command = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *mutant.tests]
+        try:
+            done = subprocess.run(command, cwd=copy, env=env, capture_output=True, text=True, timeout=TIMEOUT)
+        except subprocess.TimeoutExpired:
+            return "error", f"tests still running after {TIMEOUT} s", time.perf_counter() - started
+        seconds = time.perf_counter() - started
+        lines = [line for line in done.stdout.splitlines() if line.strip()]
+        summary = lines[-1] if lines else done.stderr.strip()[-200:]
+        if done.returncode == 0:
+            return "survived", summary, seconds
+        if done.returncode == 1:
+            failed = next((line for line in lines if line.startswith("FAILED")), summary)
+            return "killed", failed[:160], seconds
+        return "error", f"pytest exit {done.returncode}: {summary}", seconds
+    finally:
+        shutil.rmtree(copy, ignore_errors=True)
+
+
+def main(argv: list[str]) -> int:
+    words = [a for a in argv if not a.startswith("--")]
+    chosen = [mu for mu in ALL if not words or any(w.lower() in mu.name.lower() for w in words)]
+    if "--list" in argv:
+        for mu in chosen:
+            print(f"{mu.name}  [{mu.file}]  {' '.join(mu.tests)}")
+        return 0
+    outcomes = []
+    with tempfile.TemporaryDirectory(prefix="mutants_") as tmp:
+        scratch = Path(tmp)
+        fmus = shared_fmus(scratch / "fmus")
+        for k, mutant in enumerate(chosen, start=1):
+            if mutant in ADJOINT_MUTANTS and (k == 1 or chosen[k - 2] not in ADJOINT_MUTANTS):
+                print("-- tools/adjoint.py (to re-target after the certificate's rewrite)", flush=True)
+            verdict, detail, seconds = run(mutant, scratch, fmus)
+            outcomes.append(verdict)
+            print(f"[{k:2d}/{len(chosen)}] {verdict.upper():8s} {seconds:6.1f} s  {mutant.name}\n"
+                  f"{'':22s}{detail}", flush=True)
+    killed = outcomes.count("killed")
+    print(f"\n{killed} of {len(outcomes)} mutants killed, {outcomes.count('survived')} survived, "
+          f"{outcomes.count('error')} could not be run")
+    return 0 if killed == len(outcomes) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
