@@ -6,10 +6,11 @@ tests run there with PYTHONPATH set to the copy, and the copy is discarded. A mu
 when its tests fail, survives when they pass. The run fails (exit 1) when any mutant survives,
 when a snippet is not found exactly once (a stale mutant), or when its tests cannot run.
 
-The FMUs are built once and shared (FATIGUE_OPT_FMUS) by every mutant outside fmu_build/ and
-modelica/; a mutant there builds its own in its copy.
+First the unmutated copy must pass every test file the mutants use. The FMUs are built once
+and shared (FATIGUE_OPT_FMUS) by every mutant outside fmu_build/ and modelica/; a mutant there
+builds its own in its copy.
 
-    python tests/mutants.py [--list] [WORD ...]     # only the mutants whose name contains a WORD
+    python tests/mutants.py [--list] [--no-baseline] [WORD ...]   # only mutants whose name has a WORD
 Not collected by pytest (no test_ prefix); not part of `make test`.
 """
 from __future__ import annotations
@@ -183,36 +184,54 @@ def shared_fmus(directory: Path) -> Path:
     return directory
 
 
-def run(mutant: Mutant, scratch: Path, fmus: Path) -> tuple[str, str, float]:
-    """(killed | survived | error, detail, seconds) of one mutant."""
-    started = time.perf_counter()
+def pytest_in_copy(scratch: Path, fmus: Path | None, arguments: list[str], mutant: Mutant | None = None):
+    """Run pytest in a fresh copy of the repository (with the mutant planted, if any)."""
     copy = scratch / "repo"
     shutil.rmtree(copy, ignore_errors=True)
     shutil.copytree(ROOT, copy, ignore=IGNORE)
     try:
-        problem = apply(mutant, copy)
+        problem = apply(mutant, copy) if mutant else None
         if problem:
-            return "error", problem, 0.0
+            return None, problem
         env = {**os.environ, "PYTHONPATH": str(copy), "QT_QPA_PLATFORM": "offscreen"}
         env.pop("FATIGUE_OPT_FMUS", None)
-        if not mutant.rebuilds_fmus:
+        if fmus is not None:
             env["FATIGUE_OPT_FMUS"] = str(fmus)
-        command = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *mutant.tests]
+        command = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *arguments]
         try:
-            done = subprocess.run(command, cwd=copy, env=env, capture_output=True, text=True, timeout=TIMEOUT)
+            return subprocess.run(command, cwd=copy, env=env, capture_output=True, text=True, timeout=TIMEOUT), None
         except subprocess.TimeoutExpired:
-            return "error", f"tests still running after {TIMEOUT} s", time.perf_counter() - started
-        seconds = time.perf_counter() - started
-        lines = [line for line in done.stdout.splitlines() if line.strip()]
-        summary = lines[-1] if lines else done.stderr.strip()[-200:]
-        if done.returncode == 0:
-            return "survived", summary, seconds
-        if done.returncode == 1:
-            failed = next((line for line in lines if line.startswith("FAILED")), summary)
-            return "killed", failed[:160], seconds
-        return "error", f"pytest exit {done.returncode}: {summary}", seconds
+            return None, f"tests still running after {TIMEOUT} s"
     finally:
         shutil.rmtree(copy, ignore_errors=True)
+
+
+def baseline(chosen: list[Mutant], scratch: Path, fmus: Path) -> bool:
+    """Without a mutant, every test file the chosen mutants use must pass (else a 'kill' could
+    be a broken test)."""
+    files = sorted({t for mu in chosen for t in mu.tests if t.endswith(".py")})
+    print(f"unmutated: {' '.join(files)}", flush=True)
+    done, problem = pytest_in_copy(scratch, fmus, files)
+    lines = [line for line in (done.stdout if done else "").splitlines() if line.strip()]
+    print(f"{'':22s}{problem or lines[-1]}", flush=True)
+    return done is not None and done.returncode == 0
+
+
+def run(mutant: Mutant, scratch: Path, fmus: Path) -> tuple[str, str, float]:
+    """(killed | survived | error, detail, seconds) of one mutant."""
+    started = time.perf_counter()
+    done, problem = pytest_in_copy(scratch, None if mutant.rebuilds_fmus else fmus, list(mutant.tests), mutant)
+    seconds = time.perf_counter() - started
+    if problem:
+        return "error", problem, seconds
+    lines = [line for line in done.stdout.splitlines() if line.strip()]
+    summary = lines[-1] if lines else done.stderr.strip()[-200:]
+    if done.returncode == 0:
+        return "survived", summary, seconds
+    if done.returncode == 1:  # a failed test, or a fixture the mutant broke
+        caught = next((line for line in lines if line.startswith(("FAILED", "ERROR"))), summary)
+        return "killed", caught[:160], seconds
+    return "error", f"pytest exit {done.returncode}: {summary}", seconds
 
 
 def main(argv: list[str]) -> int:
@@ -226,6 +245,9 @@ def main(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory(prefix="mutants_") as tmp:
         scratch = Path(tmp)
         fmus = shared_fmus(scratch / "fmus")
+        if "--no-baseline" not in argv and not baseline(chosen, scratch, fmus):
+            print("the tests fail without a mutant: fix them first")
+            return 2
         for k, mutant in enumerate(chosen, start=1):
             if mutant in ADJOINT_MUTANTS and (k == 1 or chosen[k - 2] not in ADJOINT_MUTANTS):
                 print("-- tools/adjoint.py (to re-target after the certificate's rewrite)", flush=True)

@@ -107,7 +107,8 @@ def test_pulse_time_gradient_signs_follow_theorem_2_4(bakir_run):
     assert np.max(np.abs(d_t)) > 10.0  # N/s: far from stationary
     times = np.array(data["pulses"]["times"])
     force = lambda ts: ref.ding(ts, [1.0] * 8, 0.4, np.array([0.4]))[0, 1]  # noqa: E731
-    fd = np.array([(force(times + 1e-6 * np.eye(8)[i]) - force(times - 1e-6 * np.eye(8)[i])) / 2e-6 for i in range(1, 8)])
+    step = 1e-6 * np.eye(8)
+    fd = np.array([(force(times + step[i]) - force(times - step[i])) / 2e-6 for i in range(1, 8)])
     assert list(np.sign(d_t)) == [1, 1, 1, 1, -1, -1, 1] == list(np.sign(fd))
     assert d_t == pytest.approx(fd, rel=1e-7)  # measured: 5e-9
 
