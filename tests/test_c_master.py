@@ -26,7 +26,9 @@ def _valgrind():
     (CI=true) its absence fails the test; elsewhere the test is skipped with the reason."""
     if shutil.which("valgrind") is None:
         reason = "valgrind is not installed (make system-deps installs it)"
-        pytest.fail(reason) if os.environ.get("CI") == "true" else pytest.skip(reason)
+        if os.environ.get("CI") == "true":
+            pytest.fail(reason)
+        pytest.skip(reason)
 
 
 def _binary(path: Path) -> tuple[Path, str, dict]:
