@@ -124,11 +124,11 @@ def test_check_refuses_to_rewrite_a_read_only_result(fmu_dir, tmp_path, capsys):
     result.chmod(0o444)
     before = snapshot(out)
     capsys.readouterr()
-    assert main(["check", str(result)]) == EXIT_BAD_INPUT
+    assert main(["--fmu-dir", str(fmu_dir), "check", str(result)]) == EXIT_BAD_INPUT
     assert one_error_line(capsys) == (f"error: {result}: the file is read-only: cannot add the certificate "
                                       "(--no-write checks without writing)")
     assert snapshot(out) == before
-    assert main(["check", str(result), "--no-write"]) == EXIT_OK  # checking without writing still works
+    assert main(["--fmu-dir", str(fmu_dir), "check", str(result), "--no-write"]) == EXIT_OK  # checking without writing still works
 
 
 # ----------------------------------------------------------------------------------------
