@@ -4,6 +4,7 @@ from __future__ import annotations
 import hashlib
 import html
 import json
+import os
 import tempfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -41,10 +42,22 @@ def identifiers(names: list[str]) -> dict[str, str]:
     return {n: (s if short.count(s) == 1 else n.replace(".", "_")) for n, s in zip(names, short)}
 
 
+def build_date() -> str:
+    """generationDateAndTime: $SOURCE_DATE_EPOCH if set (reproducible-builds.org), else none.
+
+    Builds of the same sources must be byte-identical: `fatigue-opt check` recognizes the
+    project's FMUs by SHA-256, and a clock in modelDescription.xml would make every rebuild a
+    stranger. The attribute is optional in FMI 2.0 and 3.0."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if not epoch:
+        return ""
+    return datetime.fromtimestamp(int(epoch), timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
 def build_fmu(model: ExplicitModel, identifier: str, version: int, out_dir: Path) -> BuiltFmu:
     layout = make_layout(model, identifier)
     tolerance = default_tolerance(layout)
-    date = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    date = build_date()
     with tempfile.TemporaryDirectory(prefix="fmu_build_") as tmp:
         sources_dir = Path(tmp) / "sources"
         sources = write_sources(layout, _TOKEN_PLACEHOLDER, tolerance, version, sources_dir)

@@ -86,8 +86,10 @@ def _root(version: str, layout: Layout, token: str, date: str) -> ET.Element:
     attrs["guid" if version == "2.0" else "instantiationToken"] = token
     if flat.description:
         attrs["description"] = flat.description
-    attrs.update({"version": __version__, "generationTool": GENERATION_TOOL, "generationDateAndTime": date,
-                  "variableNamingConvention": "structured"})
+    attrs.update({"version": __version__, "generationTool": GENERATION_TOOL})
+    if date:
+        attrs["generationDateAndTime"] = date
+    attrs["variableNamingConvention"] = "structured"
     if version == "2.0":
         attrs["numberOfEventIndicators"] = "0"
     return ET.Element("fmiModelDescription", attrs)
