@@ -49,6 +49,8 @@ def m(name, file, old, new, *tests) -> Mutant:
 PINNED = "tests/test_pinned_tables.py"
 BINDING = "tests/test_certificate_binding.py"
 METRICS = "tests/test_pinned_metrics.py"
+TRUST = "tests/test_check_trust.py"
+CONDITIONS = "tests/test_check_conditions.py"
 
 MUTANTS = [
     # -- the tables print the published values in the recomputed columns ----------------------
@@ -115,51 +117,78 @@ MUTANTS = [
       "modelica/MuscleFatigue/DingForceFatigue.mo",
       "der(F) = A*beta - F/(tau1 + tau2*beta);", "der(F) = A*beta - F/(tau1 + tau2);",
       "tests/test_frontend_rumoca.py", "-k", "sanity_force"),
-]
-
-# The certificate (tools/adjoint.py) is being rewritten (issue 9): these are written against the
-# code before that rewrite and are to be re-targeted once it merges.
-ADJOINT_MUTANTS = [
-    m("certificate: objective compared with itself (effort)", "tools/adjoint.py",
-      'abs(J - data["objective"]) / max(1.0, abs(J)), OBJECTIVE_TOLERANCE, "relative"),\n'
-      '        _condition("averaged Hamiltonian gradient (eq. 18)",',
-      'abs(J - J) / max(1.0, abs(J)), OBJECTIVE_TOLERANCE, "relative"),\n'
-      '        _condition("averaged Hamiltonian gradient (eq. 18)",', BINDING, "-k", "tampered and upper"),
-    m("certificate: objective compared with itself (pulses)", "tools/adjoint.py",
-      'abs(J - data["objective"]) / max(1.0, abs(J)), OBJECTIVE_TOLERANCE, "relative"),\n'
-      '        _condition("costate gradient = FMU finite differences",',
-      'abs(J - J) / max(1.0, abs(J)), OBJECTIVE_TOLERANCE, "relative"),\n'
-      '        _condition("costate gradient = FMU finite differences",', BINDING, "-k", "tampered and gap"),
-    m("certificate: effort tolerance widened 100x", "tools/adjoint.py",
+    # -- the certificate's optimality conditions (tools/certify) ---------------------------------
+    m("certificate: objective compared with itself (effort)", "tools/certify/replay.py",
+      'conditions = [compare_objective(J, data["objective"], tolerance),',
+      'conditions = [compare_objective(J, J, tolerance),', BINDING, "-k", "tampered and upper"),
+    m("certificate: objective compared with itself (pulses)", "tools/certify/replay.py",
+      'return [compare_objective(J, data["objective"], tolerance),',
+      'return [compare_objective(J, J, tolerance),', BINDING, "-k", "tampered and gap"),
+    m("certificate: effort tolerance widened 100x", "tools/certify/effort.py",
       "EFFORT_TOLERANCE = 1e-5", "EFFORT_TOLERANCE = 1e-3", BINDING, "-k", "effort_perturbation_ladder"),
-    m("certificate: pulse tolerance widened 100x", "tools/adjoint.py",
+    m("certificate: pulse tolerance widened 100x", "tools/certify/pulses.py",
       "PULSE_TOLERANCE = 1e-5", "PULSE_TOLERANCE = 1e-3", BINDING, "-k", "pulse_perturbation_ladder"),
-    m("certificate: KKT multipliers with the wrong sign", "tools/adjoint.py",
+    m("certificate: KKT multipliers with the wrong sign", "tools/certify/pulses.py",
       "mu, *_ = np.linalg.lstsq(A, -grad, rcond=None)", "mu, *_ = np.linalg.lstsq(A, grad, rcond=None)",
       BINDING, "-k", "minimum_interval_is_certified"),
     m("certificate: interpulse constraint gradients with the wrong sign (the bug fixed in 141063c)",
-      "tools/adjoint.py",
-      "            A[i - 1, col] -= 1.0  # gap i starts at times[i] (row i - 1): dg_i/dt = -1\n"
-      "        if i <= n - 2:\n            A[i, col] += 1.0",
-      "            A[i - 1, col] += 1.0  # gap i starts at times[i] (row i - 1): dg_i/dt = -1\n"
-      "        if i <= n - 2:\n            A[i, col] -= 1.0", BINDING, "-k", "minimum_interval_is_certified"),
-    m("certificate: negative multipliers accepted", "tools/adjoint.py",
+      "tools/certify/pulses.py",
+      "            A[i, col] += 1.0  # times[i + 1] ends gap i\n        if i >= 1:\n"
+      "            A[i - 1, col] -= 1.0  # times[i] starts it",
+      "            A[i, col] -= 1.0  # times[i + 1] ends gap i\n        if i >= 1:\n"
+      "            A[i - 1, col] += 1.0  # times[i] starts it", BINDING, "-k", "minimum_interval_is_certified"),
+    m("certificate: negative multipliers accepted", "tools/certify/pulses.py",
       "max(0.0, -float(np.min(multipliers)))", "max(0.0, float(np.min(multipliers)))",
       BINDING, "-k", "minimum_interval_is_certified"),
-    m("certificate: upper-bound residual with the wrong sign", "tools/adjoint.py",
+    m("certificate: upper-bound residual with the wrong sign", "tools/certify/effort.py",
       "residual[at_upper] = np.maximum(0.0, -mean[at_upper])", "residual[at_upper] = np.maximum(0.0, mean[at_upper])",
       BINDING, "-k", "binding_upper_bound_is_certified"),
-    m("certificate: lower-bound residual with the wrong sign", "tools/adjoint.py",
+    m("certificate: lower-bound residual with the wrong sign", "tools/certify/effort.py",
       "residual[at_lower] = np.maximum(0.0, mean[at_lower])", "residual[at_lower] = np.maximum(0.0, -mean[at_lower])",
       "tests/test_adjoint.py", "-k", "certifies_every_thesis_optimum and J3"),
-    m("certificate: published-strategy bound loses /T", "tools/adjoint.py",
+    m("certificate: published-strategy bound loses /T", "tools/certify/effort.py",
       'wb * m["c"] ** 2 / problem.t_final', 'wb * m["c"] ** 2', PINNED, "-k", "bound_of_j1"),
-    m("certificate: pulse jump term with the wrong sign", "tools/adjoint.py",
+    m("certificate: pulse jump term with the wrong sign", "tools/certify/pulses.py",
       "jumps[j] = float(lam @ (f_before - f_after))", "jumps[j] = float(lam @ (f_after - f_before))",
       BINDING, "-k", "minimum_interval_is_certified"),
+    m("certificate: one long interval integrated backward without checkpoints", "tools/certify/symbolic.py",
+      "m = max(1, int(np.ceil((b - a) * rate / CHECKPOINT_STIFFNESS)))", "m = 1",
+      CONDITIONS, "-k", "one_interval_gradient"),
+    # -- the certificate's trust checks (issue 9): provenance, feasibility, replay ----------------
+    m("check: an unfinished solve certified (status not checked)", "tools/certify/provenance.py",
+      "0.0 if status in FINISHED else 1.0, 0.0)", "0.0, 0.0)", TRUST, "-k", "tampered_effort"),
+    m("check: the FMU's SHA-256 not compared", "tools/certify/provenance.py",
+      "matches = actual == recorded.lower()", "matches = actual is not None", TRUST, "-k", "tampered_effort"),
+    m("check: the FMU taken from the path the result names", "tools/certify/provenance.py",
+      "path = paths.fmu_path(model, fmu_dir)",
+      'path = Path(solver["fmu"]) if isinstance(solver, dict) and "fmu" in solver else paths.fmu_path(model, fmu_dir)',
+      TRUST, "-k", "never_opens"),
+    m("check: effort bounds not checked", "tools/certify/feasibility.py",
+      'max(0.0, float(violation[worst])), BOUND_TOLERANCE, "1/s")]', '0.0, BOUND_TOLERANCE, "1/s")]',
+      TRUST, "-k", "lower_bound"),
+    m("check: the effort a problem fixes not checked", "tools/certify/feasibility.py",
+      "if problem.fixed is not None:", "if False:", TRUST, "-k", "effort_other_than_the_fixed"),
+    m("check: interpulse gaps off by the tolerance", "tools/certify/feasibility.py",
+      "max(0.0, gap - float(gaps[worst])), TIME_TOLERANCE", "max(0.0, gap - TIME_TOLERANCE - float(gaps[worst])), "
+      "TIME_TOLERANCE", TRUST, "-k", "gap_short"),
+    m("check: the last gap (to T) not a constraint", "tools/certify/feasibility.py",
+      "gaps = np.diff(np.append(times, T))", "gaps = np.diff(times)", TRUST, "-k", "last_gap"),
+    m("check: t_1 = 0 not checked", "tools/certify/feasibility.py",
+      '(t_1 = {times[0]:.6g} s)", abs(float(times[0]))', '(t_1 = {times[0]:.6g} s)", 0.0', TRUST, "-k", "first_pulse"),
+    m("check: the pulse times a problem fixes not checked", "tools/certify/feasibility.py",
+      'if "times" not in problem.optimize:', "if False:", TRUST, "-k", "pulse_times_other_than_the_fixed"),
+    m("check: values above the model's declared max accepted", "tools/certify/feasibility.py",
+      "bad = np.flatnonzero((array < low) | (array > high))", "bad = np.flatnonzero(array < low)",
+      TRUST, "-k", "broken_results"),
+    m("check: optimality conditions run on an infeasible strategy", "tools/certify/__init__.py",
+      'if verdict(feasibility) == "fails":', "if False:", TRUST, "-k", "lower_bound"),
+    m("check: output agreement tolerance widened 100x", "tools/certify/replay.py",
+      "AGREEMENT_PER_TOLERANCE = 1e3", "AGREEMENT_PER_TOLERANCE = 1e5", TRUST, "-k", "tampered_effort"),
+    m("check: trajectory not compared", "tools/certify/replay.py",
+      'if name == "time":\n            continue', "if True:\n            continue", TRUST, "-k", "tampered_effort"),
+    m("check: metrics not compared", "tools/certify/replay.py",
+      'if "metrics" in data:', "if False:", TRUST, "-k", "tampered_effort"),
 ]
-
-ALL = MUTANTS + ADJOINT_MUTANTS
 
 
 def apply(mutant: Mutant, copy: Path) -> str | None:
@@ -236,7 +265,7 @@ def run(mutant: Mutant, scratch: Path, fmus: Path) -> tuple[str, str, float]:
 
 def main(argv: list[str]) -> int:
     words = [a for a in argv if not a.startswith("--")]
-    chosen = [mu for mu in ALL if not words or any(w.lower() in mu.name.lower() for w in words)]
+    chosen = [mu for mu in MUTANTS if not words or any(w.lower() in mu.name.lower() for w in words)]
     if "--list" in argv:
         for mu in chosen:
             print(f"{mu.name}  [{mu.file}]  {' '.join(mu.tests)}")
@@ -249,8 +278,6 @@ def main(argv: list[str]) -> int:
             print("the tests fail without a mutant: fix them first")
             return 2
         for k, mutant in enumerate(chosen, start=1):
-            if mutant in ADJOINT_MUTANTS and (k == 1 or chosen[k - 2] not in ADJOINT_MUTANTS):
-                print("-- tools/adjoint.py (to re-target after the certificate's rewrite)", flush=True)
             verdict, detail, seconds = run(mutant, scratch, fmus)
             outcomes.append(verdict)
             print(f"[{k:2d}/{len(chosen)}] {verdict.upper():8s} {seconds:6.1f} s  {mutant.name}\n"

@@ -58,9 +58,10 @@ def solved(fmu_dir, directory: Path, toml: str) -> tuple:
     return load_problem(path), json.loads(result.read_text()), result
 
 
-def check(result: Path) -> tuple[int, dict]:
-    """`fatigue-opt check` (which writes its certificate into the file): exit code and residuals."""
-    code = main(["check", str(result)])
+def check(result: Path, fmu_dir) -> tuple[int, dict]:
+    """`fatigue-opt check` (which writes its certificate into the file) against the FMUs the result
+    was solved with (check matches them by SHA-256): exit code and residuals."""
+    code = main(["--fmu-dir", str(fmu_dir), "check", str(result)])
     certificate = json.loads(result.read_text())["certificate"]
     return code, {c["name"]: c["residual"] for c in certificate["conditions"]} | {"kkt": certificate.get("kkt")}
 
@@ -85,12 +86,12 @@ def gap_run(fmu_dir, tmp_path_factory):
 # an upper bound on B that binds
 
 
-def test_an_optimum_on_a_binding_upper_bound_is_certified(upper_run):
+def test_an_optimum_on_a_binding_upper_bound_is_certified(upper_run, fmu_dir):
     problem, data, result = upper_run
     u = np.array(data["control"]["value"])
     on_bound = u >= UPPER - 1e-9
     assert on_bound.sum() >= 10 and on_bound[0] and u.max() <= UPPER  # measured: the first 14 intervals
-    code, residual = check(result)
+    code, residual = check(result, fmu_dir)
     assert code == 0
     assert residual[EFFORT_CONDITION] < 1e-6  # measured 4.6e-9
     # on the bound the averaged gradient is positive (more effort would raise J), which the
@@ -104,7 +105,7 @@ def test_the_binding_upper_bound_optimum_pulled_off_the_bound_is_rejected(upper_
     problem, data, _ = upper_run
     u = np.array(data["control"]["value"])
     lowered = np.where(u >= UPPER - 1e-9, UPPER * (1 - 1e-3), u)  # still feasible, now off the bound
-    code, residual = check(evaluated(problem, fmu_dir, tmp_path, lowered))
+    code, residual = check(evaluated(problem, fmu_dir, tmp_path, lowered), fmu_dir)
     assert code == 1 and residual[EFFORT_CONDITION] > 0.1  # measured 0.66: the full gradient on those intervals
 
 
@@ -120,7 +121,7 @@ def test_effort_perturbation_ladder(upper_run, fmu_dir, tmp_path, eps, code, low
     problem, data, _ = upper_run
     u = np.array(data["control"]["value"])
     perturbed = np.minimum(u * (1 + eps), UPPER)
-    found, residual = check(evaluated(problem, fmu_dir, tmp_path, perturbed))
+    found, residual = check(evaluated(problem, fmu_dir, tmp_path, perturbed), fmu_dir)
     assert low < residual[EFFORT_CONDITION] < high and found == code, residual[EFFORT_CONDITION]
 
 
@@ -128,11 +129,11 @@ def test_effort_perturbation_ladder(upper_run, fmu_dir, tmp_path, eps, code, low
 # a minimum interpulse interval that binds
 
 
-def test_an_optimum_with_a_binding_minimum_interval_is_certified(gap_run):
+def test_an_optimum_with_a_binding_minimum_interval_is_certified(gap_run, fmu_dir):
     problem, data, result = gap_run
     gaps = np.diff(np.append(data["pulses"]["times"], problem.t_final))
     assert gaps[6] == pytest.approx(MIN_INTERVAL, abs=1e-12) and np.delete(gaps, 6).min() > MIN_INTERVAL + 1e-3
-    code, residual = check(result)
+    code, residual = check(result, fmu_dir)
     assert code == 0
     assert residual["kkt"]["active_gaps"] == [6]  # between pulses 7 and 8
     # the constraint holds pulse 8 back: dJ/dt_8 = -mu < 0, and mu > 0 (measured 31.7 N/s)
@@ -145,7 +146,7 @@ def test_the_binding_interval_optimum_moved_off_the_constraint_is_rejected(gap_r
     problem, data, _ = gap_run
     times = np.array(data["pulses"]["times"])
     times[7] += 1e-4 * (problem.t_final - times[7])  # 5 us later: gap 7 no longer active
-    code, residual = check(evaluated(problem, fmu_dir, tmp_path, (list(times), [1.0] * 8)))
+    code, residual = check(evaluated(problem, fmu_dir, tmp_path, (list(times), [1.0] * 8)), fmu_dir)
     assert code == 1 and residual["kkt"]["active_gaps"] == []
     assert residual[KKT_CONDITION] > 1e-2  # measured 3.7e-2: the multiplier's force is now unbalanced
 
@@ -160,7 +161,7 @@ def test_pulse_perturbation_ladder(gap_run, fmu_dir, tmp_path, eps, code, low, h
     problem, data, _ = gap_run
     times = np.array(data["pulses"]["times"])
     times[1:6] *= 1 - eps
-    found, residual = check(evaluated(problem, fmu_dir, tmp_path, (list(times), [1.0] * 8)))
+    found, residual = check(evaluated(problem, fmu_dir, tmp_path, (list(times), [1.0] * 8)), fmu_dir)
     assert residual["kkt"]["active_gaps"] == [6]
     assert low < residual[KKT_CONDITION] < high and found == code, residual[KKT_CONDITION]
 
@@ -170,11 +171,11 @@ def test_pulse_perturbation_ladder(gap_run, fmu_dir, tmp_path, eps, code, low, h
 
 
 @pytest.mark.parametrize("run", ["upper_run", "gap_run"])
-def test_a_tampered_objective_is_rejected(request, tmp_path, run):
+def test_a_tampered_objective_is_rejected(request, tmp_path, fmu_dir, run):
     _, data, _ = request.getfixturevalue(run)
     tampered = dict(data, objective=data["objective"] * (1 + 1e-6))  # 10x the tolerance 1e-7
     path = tmp_path / "result.json"
     path.write_text(json.dumps(tampered))
-    code, residual = check(path)
+    code, residual = check(path, fmu_dir)
     assert code == 1
     assert residual["objective reproduced"] == pytest.approx(1e-6, rel=1e-3)  # the result's own J is 1e-10 off

@@ -83,6 +83,15 @@ def test_pulse_gaps_below_min_interval_fail(tmp_path, fmu_dir, capsys):
     assert "residual 5.000e-03" in out and "0.005 s apart, min_interval 0.01 s" in out
 
 
+def test_a_gap_short_of_min_interval_by_1_5x_the_tolerance_fails(tmp_path, fmu_dir, capsys):
+    """Gaps are checked to 1e-10 s (SLSQP meets active gaps to 8e-15 s): a gap 1.5e-10 s short of
+    min_interval = 10 ms is a violation, and no optimality condition is run."""
+    times = [0.0, 0.01 - 1.5e-10, 0.10, 0.15, 0.20, 0.30, 0.35, 0.38]
+    code, out, _ = check(evaluated("bakir_times", (times, [1.0] * 8), fmu_dir), tmp_path, fmu_dir, capsys)
+    assert code == 1 and failing(out) == ["interpulse gaps >= min_interval"]
+    assert "residual 1.500e-10" in out and "pulses 1 and 2" in out
+
+
 def test_last_gap_to_the_end_is_a_constraint(tmp_path, fmu_dir, capsys):
     times = [0.0, 0.05, 0.10, 0.15, 0.20, 0.30, 0.35, 0.395]  # 5 ms before T = 0.4 s
     code, out, _ = check(evaluated("bakir_times", (times, [1.0] * 8), fmu_dir), tmp_path, fmu_dir, capsys)
@@ -116,6 +125,8 @@ def scale(column: str, factor: float):
 @pytest.mark.parametrize("damage,condition", [
     (scale("MA", 1.5), "trajectory reproduced"),
     (scale("Muc", 1.001), "trajectory reproduced"),
+    # 10x the agreement tolerance (1e3 x solver tolerance 1e-10 = 1e-7), 1000x the honest agreement (1e-9)
+    (scale("MA", 1 + 1e-6), "trajectory reproduced"),
     (lambda d: d["final_state"].update(MA=d["final_state"]["MA"] * 1.5), "final state reproduced"),
     (lambda d: d["metrics"].update(a=d["metrics"]["a"] * 1.5), "metrics reproduced"),
     (lambda d: d["metrics"]["trapezoid"].update(b=d["metrics"]["trapezoid"]["b"] + 1.0), "metrics reproduced"),
