@@ -4,6 +4,14 @@ amplitudes as controls, maximizing a weighted sum of the states at the end of th
 Gradients are central finite differences that reuse FMU states: the nominal run saves the
 FMU state just before each pulse; a perturbed pulse only changes what follows it, so each
 difference restores that state, changes the (tunable) pulse parameter and runs to the end.
+
+A train is a set of pulses, and the FMU wants it in time order. Between its iterations SLSQP
+may probe trains whose pulses have crossed (its gap constraints are not enforced at every
+probe), so every evaluation puts the pulses in time order first, each keeping its amplitude,
+and maps the derivatives back. For a train in order, which every feasible one is, this changes
+nothing; a crossed train is evaluated as the physical train it describes. (Parametrizing by
+gaps would also keep the order, but it would change SLSQP's path on the problems that solve
+today, and with them their optima.)
 """
 from __future__ import annotations
 
@@ -12,7 +20,7 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from .fmu_driver import FmuFile
+from .fmu_driver import FmuError, FmuFile
 from .problems import PulseProblem
 from .progress import Monitor
 from .solution import Solution
@@ -21,6 +29,35 @@ TRAJECTORY = ["F", "CN", "A", "Km", "tau1", "Es"]
 UNITS = {"time": "s", "F": "N", "CN": "1", "A": "N/s", "Km": "1", "tau1": "s", "Es": "1/s"}
 TIME_STEP = 1e-6  # s, finite-difference step of a pulse time
 AMPLITUDE_STEP = 1e-6  # finite-difference step of an amplitude
+# Shortest communication step asked of the FMU, relative to max(1, T): ten times the FMU's
+# drift tolerance (1e-9), below which two communication points count as one.
+STEP_RESOLUTION = 1e-8
+FEASIBILITY_TOLERANCE = 1e-12  # s: gaps this close to min_interval count as feasible (as in problems)
+REPAIR_LIMIT = 1e-6  # s per s of max(1, T): SLSQP's final train is moved onto the constraints by at most this
+
+
+def in_time_order(times, amplitudes):
+    """(order, times, amplitudes) with the pulses sorted by time (stable: ties keep their index)."""
+    times, amplitudes = np.asarray(times, float), np.asarray(amplitudes, float)
+    order = np.argsort(times, kind="stable")
+    return order, times[order], amplitudes[order]
+
+
+def sample_times(times, t_final: float, samples: int) -> np.ndarray:
+    """A grid of `samples` points on [0, T] with each pulse time in it, and a point just before
+    each pulse (its left limit: Es jumps there); no two points closer than the resolution."""
+    resolution = STEP_RESOLUTION * max(1.0, t_final)
+    pulses = np.unique([t for t in times if resolution < t < t_final - resolution])
+    grid = np.linspace(0.0, t_final, samples)
+    if pulses.size:
+        grid = grid[np.abs(grid[:, None] - pulses[None, :]).min(axis=1) >= 2 * resolution]
+    points = np.sort(np.concatenate([grid, pulses, pulses - resolution]))
+    kept = [points[0]]
+    for t in points[1:]:
+        if t - kept[-1] >= 0.5 * resolution:
+            kept.append(t)
+    kept[-1] = t_final  # the grid ends on T exactly
+    return np.array(kept)
 
 
 class PulseShooting:
@@ -45,6 +82,7 @@ class PulseShooting:
                 **{f"eta[{i + 1}]": float(a) for i, a in enumerate(amplitudes)}}
 
     def final_state(self, times, amplitudes) -> np.ndarray:
+        _, times, amplitudes = in_time_order(times, amplitudes)
         self.cs.initialize(self._train(times, amplitudes))
         self.cs.step(0.0, self.problem.t_final)
         self.evaluations += 1
@@ -54,15 +92,17 @@ class PulseShooting:
         return float(self.weights @ self.final_state(times, amplitudes))
 
     def value_and_gradients(self, times, amplitudes, want_times: bool, want_amplitudes: bool):
-        """J and dJ/dt_i (i = 2..n), dJ/deta_i (i = 1..n) where asked for."""
+        """J and dJ/dt_i (i = 2..n), dJ/deta_i (i = 1..n) where asked for (pulse i of the
+        given train, whatever its order)."""
         cs, T = self.cs, self.problem.t_final
-        times, amplitudes = np.asarray(times, float), np.asarray(amplitudes, float)
+        order, times, amplitudes = in_time_order(times, amplitudes)
+        resolution = STEP_RESOLUTION * max(1.0, T)
         cs.initialize(self._train(times, amplitudes))
         checkpoints, t = [], 0.0
         for i in range(self.n):
             # just before pulse i (and before t_i - h): nothing earlier depends on it
             at = max(0.0, times[i] - 2 * TIME_STEP) if i else 0.0
-            if at > t:
+            if at - t >= resolution:
                 cs.step(t, at - t)
                 t = at
             checkpoints.append((t, cs.get_state()))
@@ -85,34 +125,34 @@ class PulseShooting:
             f1, f2 = perturbed(i, refs, x + sign * step), perturbed(i, refs, x + 2 * sign * step)
             return sign * (-3 * value + 4 * f1 - f2) / (2 * step)
 
-        d_times = np.array([derivative(i, self.time_refs[i], times[i], TIME_STEP, 0.0, T)
-                            for i in range(1, self.n)]) if want_times else None
-        d_amplitudes = np.array([derivative(i, self.amplitude_refs[i], amplitudes[i], AMPLITUDE_STEP, 0.0, 1.0)
-                                 for i in range(self.n)]) if want_amplitudes else None
-        for _, state in checkpoints:
-            cs.free_state(state)
-        return value, d_times, d_amplitudes
+        # a moved pulse must not pass its neighbours: the train stays in order
+        neighbours = np.append(times, T)
+        try:
+            d_times = np.array([0.0] + [derivative(i, self.time_refs[i], times[i], TIME_STEP, neighbours[i - 1],
+                                                   neighbours[i + 1]) for i in range(1, self.n)]) if want_times else None
+            d_amplitudes = np.array([derivative(i, self.amplitude_refs[i], amplitudes[i], AMPLITUDE_STEP, 0.0, 1.0)
+                                     for i in range(self.n)]) if want_amplitudes else None
+        finally:
+            for _, state in checkpoints:
+                cs.free_state(state)
+        back = np.empty(self.n, dtype=int)
+        back[order] = np.arange(self.n)  # pulse k of the given train is pulse back[k] in time order
+        return (value, d_times[back][1:] if want_times else None,
+                d_amplitudes[back] if want_amplitudes else None)
 
     def trajectory(self, times, amplitudes, samples: int = 2001) -> dict[str, np.ndarray]:
-        """Outputs on a fine grid, with both sides of every pulse (Es jumps there)."""
+        """Outputs on a fine grid with every pulse time and a point just before each pulse."""
         cs, T = self.cs, self.problem.t_final
+        _, times, amplitudes = in_time_order(times, amplitudes)
         cs.initialize(self._train(times, amplitudes))
         refs = cs.refs(TRAJECTORY)
-        grid = np.union1d(np.linspace(0.0, T, samples), [t for t in times if 0 < t < T])
-        rows, out_t, t = [cs.get_real(refs).copy()], [0.0], 0.0
-        for target in grid[1:]:
-            if target in times:  # the left limit just before the pulse, then the pulse
-                before = np.nextafter(target, -np.inf)
-                cs.step(t, before - t)
-                t = before
-                rows.append(cs.get_real(refs).copy())
-                out_t.append(target)
-            cs.step(t, target - t)
-            t = target
+        grid = sample_times(times, T, samples)
+        rows = [cs.get_real(refs).copy()]
+        for start, end in zip(grid[:-1], grid[1:]):
+            cs.step(start, end - start)
             rows.append(cs.get_real(refs).copy())
-            out_t.append(target)
         values = np.array(rows)
-        return {"time": np.array(out_t), **{n: values[:, i] for i, n in enumerate(TRAJECTORY)}}
+        return {"time": grid, **{n: values[:, i] for i, n in enumerate(TRAJECTORY)}}
 
     def close(self):
         self.cs.close()
@@ -140,7 +180,8 @@ def solve_pulses(problem: PulseProblem, fmu_path, monitor: Monitor | None = None
     shooting = PulseShooting(file, problem)
     history: list[float] = []
     try:
-        if train is not None or not problem.optimizes:
+        opt_t, opt_a = free_controls(problem)
+        if train is not None or not (opt_t or opt_a):
             times, amps = (problem.start_times(), problem.start_amplitudes()) if train is None else train
             times, amps = np.asarray(times, float), np.asarray(amps, float)
             if times.shape != (problem.count,) or amps.shape != (problem.count,):
@@ -148,6 +189,8 @@ def solve_pulses(problem: PulseProblem, fmu_path, monitor: Monitor | None = None
                                  f"{problem.count} pulses")
             value = shooting.objective(times, amps)
             status, message, info = "evaluated", "pulse train simulated, no optimization", {"method": "evaluation"}
+            if train is None and problem.optimizes:
+                message = f"{ONE_PULSE}, so there is nothing to optimize: the train was simulated"
         else:
             times, amps, value, status, message, info = _multistart(shooting, problem, monitor, history)
         trajectory = shooting.trajectory(times, amps)
@@ -166,17 +209,26 @@ def solve_pulses(problem: PulseProblem, fmu_path, monitor: Monitor | None = None
                     pulses={"times": times.tolist(), "amplitudes": amps.tolist()}, history=history)
 
 
+def free_controls(problem: PulseProblem) -> tuple[bool, bool]:
+    """Are the times, the amplitudes free? One pulse has no free time: t_1 = 0."""
+    return "times" in problem.optimize and problem.count > 1, "amplitudes" in problem.optimize
+
+
+ONE_PULSE = "one pulse sits at t_1 = 0, it has no time to optimize"
+
+
 def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor, history: list[float]):
+    """SLSQP from each start; a start that fails (the FMU refuses a probe, or SLSQP ends on an
+    infeasible train) is recorded and the best of the others is kept."""
     n, T = problem.count, problem.t_final
-    opt_t, opt_a = "times" in problem.optimize, "amplitudes" in problem.optimize
+    opt_t, opt_a = free_controls(problem)
     amps0 = np.array(problem.start_amplitudes())
     starts = feasible_starts(problem) if opt_t else [np.array(problem.start_times())]
-    runs = []
+    runs, failures = [], []
     iteration = 0
     for index, times0 in enumerate(starts):
         if monitor.cancelled:
             break
-        scale = max(1.0, abs(shooting.objective(times0, amps0)))
 
         def unpack(z, times0=times0):
             times = np.concatenate([[0.0], z[: n - 1] * T]) if opt_t else times0
@@ -204,29 +256,66 @@ def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor
                 raise StopIteration
 
         z0 = np.array((list(times0[1:] / T) if opt_t else []) + (list(amps0) if opt_a else []))
-        constraints = [_interpulse_constraint(problem, len(z0))] if opt_t and n > 1 else []
+        constraints = [_interpulse_constraint(problem, len(z0))] if opt_t else []
         bounds = ([(0.0, 1.0)] * (n - 1) if opt_t else []) + ([(0.0, 1.0)] * n if opt_a else [])
         try:
+            scale = max(1.0, abs(shooting.objective(times0, amps0)))
             result = minimize(negative, z0, jac=negative_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
                               callback=callback, options={"maxiter": problem.solver.max_iterations, "ftol": 1e-13})
-            z = result.x
+            times, amps = unpack(result.x)
+            # SLSQP may overshoot a bound by rounding
+            _, times, amps = in_time_order(times, np.clip(amps, 0.0, 1.0))
+            shortfall = _shortfall(problem, times)
+            if FEASIBILITY_TOLERANCE < shortfall <= REPAIR_LIMIT * max(1.0, T):
+                times = _onto_constraints(problem, times)  # SLSQP meets constraints only to its tolerance
+                shortfall = _shortfall(problem, times)
+            if shortfall > FEASIBILITY_TOLERANCE:
+                failures.append(f"start {index + 1}: SLSQP ended on an infeasible train (a gap {shortfall:.3g} s "
+                                f"below min_interval): {result.message}")
+                continue
+            runs.append((shooting.objective(times, amps), times, amps, result, index))
         except StopIteration:
             break
-        times, amps = unpack(z)
-        amps = np.clip(amps, 0.0, 1.0)  # SLSQP may overshoot a bound by rounding
-        runs.append((shooting.objective(times, amps), times, amps, result, index))
+        except FmuError as exc:
+            failures.append(f"start {index + 1}: {exc}")
+    failed = {"failed_starts": failures} if failures else {}
     if not runs:
         times, amps = starts[0], amps0
         value = shooting.objective(times, amps)
-        return times, amps, value, "cancelled", "cancelled before the first start finished", {"method": "SLSQP"}
+        if monitor.cancelled:
+            return times, amps, value, "cancelled", "cancelled before the first start finished", {"method": "SLSQP"}
+        return (times, amps, value, "failed", f"every start failed; the starting train is kept ({failures[0]})",
+                {"method": "SLSQP (scipy), multi-start", "starts": len(starts), "starts_finished": 0, **failed})
     value, times, amps, result, index = max(runs, key=lambda r: r[0])
     status = "cancelled" if monitor.cancelled else ("converged" if result.success else
                                                     ("max_iterations" if result.status == 9 else "failed"))
-    message = (f"best of {len(runs)} starts (start {index + 1}): {result.message}")
+    message = f"best of {len(runs)} starts (start {index + 1}): {result.message}"
+    if failures:
+        message += f"; {len(failures)} failed, first {failures[0]}"
+    if "times" in problem.optimize and not opt_t:
+        message = f"{ONE_PULSE}; amplitudes: {message}"
     info = {"method": "SLSQP (scipy), multi-start", "starts": len(starts), "starts_finished": len(runs),
             "iterations": int(sum(r[3].nit for r in runs)), "best_start": index + 1,
-            "start_objectives": [r[0] for r in runs], "optimizer_message": str(result.message)}
+            "start_objectives": [r[0] for r in runs], "optimizer_message": str(result.message), **failed}
     return times, amps, value, status, message, info
+
+
+def _shortfall(problem: PulseProblem, times: np.ndarray) -> float:
+    """How far the shortest gap (the last one to T included) falls below min_interval."""
+    return float(problem.min_interval - np.diff(np.append(times, problem.t_final)).min())
+
+
+def _onto_constraints(problem: PulseProblem, times: np.ndarray) -> np.ndarray:
+    """The train with each gap widened to min_interval where it falls short: forward from
+    t_1 = 0, then back from T (the last gap), moving each pulse as little as that needs."""
+    gap, moved = problem.min_interval, np.array(times, float)
+    for i in range(1, len(moved)):
+        moved[i] = max(moved[i], moved[i - 1] + gap)
+    end = problem.t_final
+    for i in range(len(moved) - 1, 0, -1):
+        moved[i] = min(moved[i], end - gap)
+        end = moved[i]
+    return moved
 
 
 def _interpulse_constraint(problem: PulseProblem, size: int) -> dict:
