@@ -1,15 +1,51 @@
 """The project's Modelica models as flat CasADi models, read once per process (for the
-independent symbolic path of the adjoint module and for the parameter tables of reports)."""
+independent symbolic path of the adjoint module, the parameter tables of reports, and what
+problem files may set), and read again when a source file changes."""
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 from . import paths
 
 
-@lru_cache(maxsize=4)
+@dataclass(frozen=True)
+class Parameter:
+    """A parameter that a problem file may set, with the bounds its declaration gives."""
+
+    name: str
+    integer: bool
+    unit: str
+    min: float | None
+    max: float | None
+
+
+@dataclass(frozen=True)
+class Declaration:
+    """What a model declares, for validating a problem on it."""
+
+    model: str
+    file: str  # the .mo file, for messages
+    parameters: dict[str, Parameter]  # settable and not tunable (the tunable ones are controls)
+    structural: dict[str, float]  # parameters fixed when the FMU is built, such as nMax
+
+
 def flat_model(model: str):
     """fmu_build's flat model of the package model whose short name is `model`."""
+    return _flat_model(model, _sources_stamp())
+
+
+def declaration(model: str) -> Declaration:
+    """The parameters of `model` as the FMU compiler sees them (settable, tunable, structural)."""
+    return _declaration(model, _sources_stamp())
+
+
+def _sources_stamp() -> tuple:
+    return tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in sorted(paths.MODELICA.rglob("*.mo")))
+
+
+@lru_cache(maxsize=4)
+def _flat_model(model: str, stamp: tuple):
     from fmu_build.frontend import flatten_model, load_package
 
     package = load_package(paths.MODELICA)
@@ -17,3 +53,15 @@ def flat_model(model: str):
     if full is None:
         raise KeyError(f"the Modelica package has no model {model}")
     return flatten_model(package, full)
+
+
+@lru_cache(maxsize=4)
+def _declaration(model: str, stamp: tuple) -> Declaration:
+    from fmu_build.explicit import make_explicit
+
+    flat = _flat_model(model, stamp)
+    explicit = make_explicit(flat)
+    parameters = {p.name: Parameter(p.name, p.integer, p.unit or "", p.min, p.max)
+                  for p in explicit.parameters if not p.tunable}
+    structural = {p.name: p.start for p in explicit.constants}
+    return Declaration(model, flat.file, parameters, structural)

@@ -6,11 +6,14 @@ Two kinds of problem, one per model:
 - PulseProblem on DingForceFatigue: a train of n pulses (times and/or amplitudes as
   controls), maximize a weighted sum of the states at the end of the train, F(T) by default.
 
-Every mistake in a file gives one ProblemError naming the file, the key and what was expected.
+Every mistake in a file gives one short ProblemError naming the file, the key and what was
+expected. What a model offers (its parameters, their bounds, its capacity nMax) is read from
+its Modelica source; the sizes a problem may have are the limits below.
 """
 from __future__ import annotations
 
 import math
+import reprlib
 import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -23,6 +26,31 @@ EFFORT_WEIGHTS = ("MA", "MF", "B2")
 EFFORT_EXPONENTS = ("MA", "MF")
 PULSE_STATES = ("F", "CN", "A", "Km", "tau1")
 PULSE_CONTROLS = ("times", "amplitudes")
+# Parameters the schema sets itself, from another key (the tunable pulse train is [pulses]).
+SCHEMA_PARAMETERS = {EFFORT_MODEL: {"pA": "[objective] exponents", "pF": "[objective] exponents"}}
+PULSE_CAPACITY = "nMax"  # the structural parameter bounding the pulse count
+
+# Limits: far above what a study needs, low enough that a typo cannot fill the memory or run
+# for days (each is said in the error that enforces it).
+MAX_FILE_BYTES = 1_000_000  # a problem file is a few hundred bytes
+MAX_LIST_LENGTH = 1_000  # items of any list (pulse lists are bounded by nMax anyway)
+MAX_INTERVALS = 10_000  # effort intervals: the thesis uses 300
+MAX_HORIZON = 86_400.0  # s, one day: the fatigue time constants are minutes
+MAX_STARTS = 1_000
+MAX_ITERATIONS = 1_000_000
+MAX_SHOWN = 60  # characters of a value quoted in an error
+MAX_MESSAGE = 400  # characters of an error message
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxdict = 2, 6, 4
+_SHORT.maxstring = _SHORT.maxother = _SHORT.maxlong = MAX_SHOWN
+
+
+def shown(value) -> str:
+    """A value as an error quotes it: its repr, shortened (also the repr of nested lists)."""
+    short = _SHORT.repr(value)
+    return short if len(short) <= MAX_SHOWN else short[:MAX_SHOWN - 3] + "..."
 
 
 class ProblemError(ValueError):
@@ -30,6 +58,8 @@ class ProblemError(ValueError):
 
     def __init__(self, source: str, key: str, message: str):
         self.source, self.key = source, key
+        if len(message) > MAX_MESSAGE:
+            message = message[:MAX_MESSAGE - 3] + "..."
         super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
 
 
@@ -120,6 +150,7 @@ class _Reader:
         self.used: set[str] = set()
 
     def key(self, name: str) -> str:
+        name = name if len(name) <= MAX_SHOWN else shown(name)
         return f"[{self.path}] {name}" if self.path else name
 
     def fail(self, name: str, message: str):
@@ -141,16 +172,19 @@ class _Reader:
                 isinstance(x, (int, float)) and not isinstance(x, bool) for x in v),
             "table": lambda v: isinstance(v, dict),
         }
+        if isinstance(value, list) and len(value) > MAX_LIST_LENGTH:
+            self.fail(name, f"expected at most {MAX_LIST_LENGTH} items, got {len(value)}")
         if not checks[kind](value):
-            self.fail(name, f"expected {kind}, got {value!r}")
+            self.fail(name, f"expected {kind}, got {shown(value)}")
         if kind == "number":
+            if not _finite(value):
+                self.fail(name, f"expected a finite number, got {shown(value)}")
             value = float(value)
-            if not math.isfinite(value):
-                self.fail(name, f"expected a finite number, got {value!r}")
         if kind == "list of numbers":
+            bad = next((k for k, x in enumerate(value) if not _finite(x)), None)
+            if bad is not None:
+                self.fail(name, f"expected finite numbers, got {shown(value[bad])} at index {bad}")
             value = [float(x) for x in value]
-            if not all(math.isfinite(x) for x in value):
-                self.fail(name, f"expected finite numbers, got {value!r}")
         return value
 
     def table(self, name: str) -> "_Reader":
@@ -172,16 +206,39 @@ class _Reader:
             self.fail(unknown[0], f"unknown key (allowed here: {allowed})")
 
 
+def _finite(x) -> bool:
+    """A finite number that is no bool (huge TOML integers do not fit a float)."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:
+        return False
+
+
 def load_problem(path: str | Path) -> Problem:
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        if path.is_file() and path.stat().st_size > MAX_FILE_BYTES:
+            raise ProblemError(str(path), "", f"expected a problem file of at most {MAX_FILE_BYTES} bytes, "
+                                              f"got {path.stat().st_size}")
+        if path.exists() and not path.is_file():
+            raise ProblemError(str(path), "", "expected a problem file, got a directory or device")
+        raw = path.read_bytes()
     except OSError as exc:
         raise ProblemError(str(path), "", f"cannot read the file: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ProblemError(str(path), "", f"expected UTF-8 text, got byte 0x{raw[exc.start]:02x} at offset "
+                                          f"{exc.start}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(str(path), "", f"invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ProblemError(str(path), "", "expected a problem file, got arrays or tables nested too deeply "
+                                          "to read") from None
     return problem_from_dict(data, str(path), default_name=path.stem)
 
 
@@ -195,10 +252,8 @@ def problem_from_dict(data: dict, source: str = "<problem>", default_name: str =
     model = root.table("model")
     model_name = model.get("name", "string", required=True)
     if model_name not in MODELS:
-        model.fail("name", f"expected one of {', '.join(MODELS)}, got {model_name!r}")
-    parameters = model.table("parameters")
-    params = {k: parameters.get(k, "number") for k in list(parameters.data)}
-    parameters.finish()
+        model.fail("name", f"expected one of {', '.join(MODELS)}, got {shown(model_name)}")
+    params = _parameters(model.table("parameters"), model_name)
     model.finish()
     horizon = root.table("horizon")
     solver_table = root.table("solver")
@@ -209,9 +264,12 @@ def problem_from_dict(data: dict, source: str = "<problem>", default_name: str =
         seed=solver_table.get("seed", "integer", SolverOptions.seed))
     solver_table.finish()
     if not 0.0 < solver.tolerance < 1e-2:
-        solver_table.fail("tolerance", f"expected a number in (0, 0.01), got {solver.tolerance!r}")
-    if solver.max_iterations < 1 or solver.starts < 1:
-        solver_table.fail("max_iterations" if solver.max_iterations < 1 else "starts", "expected at least 1")
+        solver_table.fail("tolerance", f"expected a number in (0, 0.01), got {shown(solver.tolerance)}")
+    for key, most in (("max_iterations", MAX_ITERATIONS), ("starts", MAX_STARTS)):
+        if not 1 <= getattr(solver, key) <= most:
+            solver_table.fail(key, f"expected an integer from 1 to {most}, got {shown(getattr(solver, key))}")
+    if solver.seed < 0:
+        solver_table.fail("seed", f"expected a non-negative integer, got {shown(solver.seed)}")
     common = dict(name=name, title=title, published=published, parameters=params, solver=solver, source=source)
     if model_name == EFFORT_MODEL:
         problem = _effort(root, horizon, common)
@@ -222,8 +280,40 @@ def problem_from_dict(data: dict, source: str = "<problem>", default_name: str =
     return problem
 
 
+def _parameters(table: _Reader, model: str) -> dict:
+    """Overrides of the model's parameters: names and bounds as its Modelica source declares them."""
+    from .modelica import declaration
+
+    declared = declaration(model)
+    schema = SCHEMA_PARAMETERS.get(model, {})
+    allowed = [name for name in declared.parameters if name not in schema]
+    where = Path(declared.file).name
+    values = {}
+    for name in list(table.data):
+        if name in schema:
+            table.fail(name, f"is set by {schema[name]}, not here")
+        if name not in allowed:
+            table.fail(name, f"expected a parameter of {model} ({', '.join(allowed)}), got {shown(name)}")
+        parameter = declared.parameters[name]
+        value = table.get(name, "integer" if parameter.integer else "number")
+        if parameter.min is not None and value < parameter.min:
+            table.fail(name, f"expected a value >= {parameter.min:g} (the min declared in {where}), got {shown(value)}")
+        if parameter.max is not None and value > parameter.max:
+            table.fail(name, f"expected a value <= {parameter.max:g} (the max declared in {where}), got {shown(value)}")
+        values[name] = value
+    table.finish()
+    return values
+
+
+def _horizon(horizon: _Reader, default: float) -> float:
+    t_final = horizon.get("t_final", "number", default)
+    if not 0 < t_final <= MAX_HORIZON:
+        horizon.fail("t_final", f"expected a positive horizon of at most {MAX_HORIZON:g} s, got {shown(t_final)}")
+    return t_final
+
+
 def _effort(root: _Reader, horizon: _Reader, common: dict) -> EffortProblem:
-    t_final = horizon.get("t_final", "number", 30.0)
+    t_final = _horizon(horizon, 30.0)
     control = root.table("control")
     intervals = control.get("intervals", "integer", 300)
     lower = control.get("lower", "number", None)  # omitted: no bound
@@ -238,17 +328,17 @@ def _effort(root: _Reader, horizon: _Reader, common: dict) -> EffortProblem:
     for table in ("pulses", "objective_pulses"):
         if table in root.data:
             root.fail(table, f"is for {PULSE_MODEL}; this problem is on {EFFORT_MODEL}")
-    if not t_final > 0:
-        horizon.fail("t_final", f"expected a positive horizon in s, got {t_final!r}")
     if intervals < 1:
-        control.fail("intervals", f"expected a positive number of intervals, got {intervals!r}")
+        control.fail("intervals", f"expected a positive number of intervals, got {shown(intervals)}")
+    if intervals > MAX_INTERVALS:
+        control.fail("intervals", f"expected at most {MAX_INTERVALS} intervals, got {shown(intervals)}")
     if lower is not None and upper is not None and upper < lower:
-        control.fail("upper", f"expected upper >= lower ({lower!r}), got {upper!r}")
+        control.fail("upper", f"expected upper >= lower ({shown(lower)}), got {shown(upper)}")
     if fixed is not None and ((lower is not None and fixed < lower) or (upper is not None and fixed > upper)):
-        control.fail("fixed", f"expected a value within the bounds [{lower}, {upper}], got {fixed!r}")
+        control.fail("fixed", f"expected a value within the bounds [{lower}, {upper}], got {shown(fixed)}")
     for key, value in exponents.items():
         if value <= 0:
-            objective.table("exponents").fail(key, f"expected a positive exponent, got {value!r}")
+            objective.table("exponents").fail(key, f"expected a positive exponent, got {shown(value)}")
     problem = EffortProblem(t_final=t_final, intervals=intervals, lower=lower, upper=upper, weights=weights,
                             exponents=exponents, fixed=fixed, initial=initial, **common)
     if not any(weights.values()) and fixed is None:
@@ -256,8 +346,16 @@ def _effort(root: _Reader, horizon: _Reader, common: dict) -> EffortProblem:
     return problem
 
 
+def _capacity() -> tuple[int, str]:
+    """The most pulses the pulse model holds, and the file that declares it."""
+    from .modelica import declaration
+
+    declared = declaration(PULSE_MODEL)
+    return int(declared.structural[PULSE_CAPACITY]), Path(declared.file).name
+
+
 def _pulses(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
-    t_final = horizon.get("t_final", "number", 0.4)
+    t_final = _horizon(horizon, 0.4)
     pulses = root.table("pulses")
     count = pulses.get("count", "integer", 8)
     min_interval = pulses.get("min_interval", "number", 0.010)
@@ -273,30 +371,32 @@ def _pulses(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
         if table in root.data:
             root.fail(table, f"is for {EFFORT_MODEL}; this problem is on {PULSE_MODEL}")
     if maximize not in ("F_final", "weighted"):
-        objective.fail("maximize", f"expected \"F_final\" or \"weighted\", got {maximize!r}")
+        objective.fail("maximize", f"expected \"F_final\" or \"weighted\", got {shown(maximize)}")
     if maximize == "F_final":
         if weights:
             objective.fail("weights", "only with maximize = \"weighted\"")
         weights = {"F": 1.0}
     elif not weights:
         objective.fail("weights", "missing; maximize = \"weighted\" needs weights on F, CN, A, Km, tau1")
-    if not t_final > 0:
-        horizon.fail("t_final", f"expected a positive horizon in s, got {t_final!r}")
     if count < 1:
-        pulses.fail("count", f"expected at least one pulse, got {count!r}")
+        pulses.fail("count", f"expected at least one pulse, got {shown(count)}")
     if not min_interval > 0:
-        pulses.fail("min_interval", f"expected a positive minimum interpulse in s, got {min_interval!r}")
+        pulses.fail("min_interval", f"expected a positive minimum interpulse in s, got {shown(min_interval)}")
     for item in optimize:
         if item not in PULSE_CONTROLS:
-            pulses.fail("optimize", f"expected a list of \"times\" and/or \"amplitudes\", got {item!r}")
+            pulses.fail("optimize", f"expected a list of \"times\" and/or \"amplitudes\", got {shown(item)}")
     if count * min_interval > t_final + 1e-12:
         pulses.fail("count", f"infeasible: {count} pulses at least {min_interval} s apart (also before the end) "
                              f"need {count * min_interval:.6g} s > t_final = {t_final} s")
+    capacity, where = _capacity()
+    if count > capacity:
+        pulses.fail("count", f"expected at most {PULSE_CAPACITY} = {capacity} pulses (the capacity declared in "
+                             f"{where}), got {shown(count)}")
     if times is not None:
         if len(times) != count:
             pulses.fail("times", f"expected {count} times (count), got {len(times)}")
         if times[0] != 0.0:
-            pulses.fail("times", f"the first pulse is at t = 0, got {times[0]!r}")
+            pulses.fail("times", f"the first pulse is at t = 0, got {shown(times[0])}")
         gaps = [b - a for a, b in zip(times, times[1:] + [t_final])]
         if min(gaps) < min_interval - 1e-12:
             k = gaps.index(min(gaps))
@@ -306,7 +406,7 @@ def _pulses(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
         if len(amplitudes) != count:
             pulses.fail("amplitudes", f"expected {count} amplitudes (count), got {len(amplitudes)}")
         if min(amplitudes) < 0 or max(amplitudes) > 1:
-            pulses.fail("amplitudes", f"expected amplitudes in [0, 1], got {amplitudes!r}")
+            pulses.fail("amplitudes", f"expected amplitudes in [0, 1], got {shown(amplitudes)}")
     return PulseProblem(t_final=t_final, count=count, min_interval=min_interval, optimize=tuple(optimize),
                         times=tuple(times) if times is not None else None,
                         amplitudes=tuple(amplitudes) if amplitudes is not None else None,
