@@ -9,7 +9,6 @@ from pathlib import Path
 import pytest
 
 from tools import cli
-from tools.modelica import declaration
 from tools.problems import (MAX_FILE_BYTES, MAX_HORIZON, MAX_INTERVALS, MAX_LIST_LENGTH, ProblemError,
                             load_problem, problem_from_dict)
 
@@ -141,6 +140,8 @@ def test_a_deeply_nested_value_gives_a_short_message():
 
 
 def test_the_allowed_parameters_are_those_the_modelica_source_declares():
+    from tools.modelica import declaration
+
     three, ding = declaration("ThreeCompartment"), declaration("DingForceFatigue")
     assert list(three.parameters) == ["M0", "F", "R", "pA", "pF"]
     assert three.parameters["F"].min == 0.0 and three.parameters["F"].unit == "1/s"
