@@ -47,14 +47,14 @@ def sample_times(times, t_final: float, samples: int) -> np.ndarray:
     """A grid of `samples` points on [0, T] with each pulse time in it, and a point just before
     each pulse (its left limit: Es jumps there); no two points closer than the resolution."""
     resolution = STEP_RESOLUTION * max(1.0, t_final)
-    pulses = np.unique([t for t in times if resolution < t < t_final - resolution])
+    pulses = np.unique([t for t in times if 2 * resolution < t < t_final - resolution])
     grid = np.linspace(0.0, t_final, samples)
-    if pulses.size:
-        grid = grid[np.abs(grid[:, None] - pulses[None, :]).min(axis=1) >= 2 * resolution]
-    points = np.sort(np.concatenate([grid, pulses, pulses - resolution]))
+    if pulses.size:  # a grid point next to a pulse gives way to it
+        grid = grid[np.abs(grid[:, None] - pulses[None, :]).min(axis=1) >= 4 * resolution]
+    points = np.sort(np.concatenate([grid, pulses, pulses - 2 * resolution]))
     kept = [points[0]]
     for t in points[1:]:
-        if t - kept[-1] >= 0.5 * resolution:
+        if t - kept[-1] >= resolution:  # else pulses closer than that: the FMU fires both in one step
             kept.append(t)
     kept[-1] = t_final  # the grid ends on T exactly
     return np.array(kept)
