@@ -106,15 +106,21 @@ def test_a_bad_problem_file_shows_an_error_dialog(qtbot, window, tmp_path):
     dialog.close()
 
 
-def test_a_failed_solve_shows_a_dialog_and_loses_nothing(qtbot, window):
+def test_a_failed_solve_shows_a_dialog_and_loses_nothing(qtbot, window, monkeypatch):
+    from gui import solve_worker
+    from tools.fmu_driver import FmuError
+
     window.open_problem(paths.PROBLEMS / "j3.toml")
     run_and_wait(qtbot, window)
-    window.form._extra = {"model": {"name": "ThreeCompartment", "parameters": {"unknown_parameter": 1.0}}}
-    window.form.validate()
+
+    def refused(*args, **kw):  # an unknown parameter no longer gets this far: the form refuses it
+        raise FmuError("ThreeCompartment.fmu: DoStep refused")
+
+    monkeypatch.setattr(solve_worker, "solve_and_certify", refused)
     with qtbot.waitSignal(window.run_failed, timeout=RUN_TIMEOUT) as failed:
         qtbot.mouseClick(window.run_button, Qt.MouseButton.LeftButton)
-    assert "unknown_parameter" in failed.args[0]
-    assert window.last_error.isVisible() and "unknown_parameter" in window.last_error.text()
+    assert "DoStep refused" in failed.args[0]
+    assert window.last_error.isVisible() and "DoStep refused" in window.last_error.text()
     assert len(window.runs) == 1 and window.run_list.count() == 1  # the earlier run is kept
 
 

@@ -44,3 +44,10 @@ def test_a_count_above_nmax_typed_into_the_form_is_refused(window):
     window.form.edit("pulses.count").setText("41")
     assert window.form.validate() is False
     assert "at most nMax = 40 pulses" in window.form.status.text()
+
+
+def test_an_unknown_parameter_kept_by_the_form_is_refused(window):
+    assert window.open_problem(paths.PROBLEMS / "j3.toml")
+    window.form._extra = {"model": {"name": "ThreeCompartment", "parameters": {"unknown_parameter": 1.0}}}
+    assert window.form.validate() is False
+    assert "[model.parameters] unknown_parameter: expected a parameter of ThreeCompartment" in window.form.status.text()
