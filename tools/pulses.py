@@ -68,7 +68,11 @@ class PulseShooting:
         self.n = problem.count
         self.states = fmu.states
         self.weights = np.array([problem.weights.get(s, 0.0) for s in self.states])
-        base = {**problem.parameters, "n": self.n}
+        # entries past n are no pulses, but the FMU sees their times as events (and refuses to move
+        # pulse n once the event of entry n+1 has passed): park them after the end of the train
+        unused = {name: problem.t_final + 1.0 for name in fmu.variables
+                  if name.startswith("t_pulse[") and int(name[8:-1]) > self.n}
+        base = {**problem.parameters, "n": self.n, **unused}
         # at the default tolerance 1e-10 the differences agree with those at 1e-13 to 1e-7
         self.cs = fmu.open("CS", problem.solver.tolerance, problem.t_final, base, name="pulses")
         self.base = base
