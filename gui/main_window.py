@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import gc
+import math
 import os
 from pathlib import Path
 
@@ -9,29 +10,39 @@ os.environ.setdefault("QT_API", "pyside6")
 
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from PySide6.QtCore import Qt, Signal  # noqa: E402
-from PySide6.QtGui import QAction, QColor  # noqa: E402
+from PySide6 import __version__ as pyside_version  # noqa: E402
+from PySide6.QtCore import QElapsedTimer, Qt, QTimer, Signal, qVersion  # noqa: E402
+from PySide6.QtGui import QAction, QColor, QKeySequence  # noqa: E402
 from PySide6.QtWidgets import (QFileDialog, QHBoxLayout, QHeaderView, QLabel, QListWidget, QListWidgetItem,  # noqa: E402
-                               QMainWindow, QMessageBox, QProgressBar, QPushButton, QSplitter, QTableWidget,
-                               QTableWidgetItem, QTabWidget, QVBoxLayout, QWidget)
+                               QMainWindow, QMessageBox, QProgressBar, QPushButton, QScrollArea, QSplitter,
+                               QTableWidget, QTableWidgetItem, QTabWidget, QVBoxLayout, QWidget)
 
 from tools import paths  # noqa: E402
+from tools.fmu_driver import sha256  # noqa: E402
 from tools.plotting import draw_history, draw_strategy  # noqa: E402
-from tools.problems import ProblemError, load_problem, save_problem  # noqa: E402
+from tools.problems import MODELS, ProblemError, load_problem, save_problem  # noqa: E402
 from tools.published import METRIC_KEYS  # noqa: E402
-from tools.results import ResultError, load_result, write_result  # noqa: E402
+from tools.results import ResultError, load_result, versions, write_result  # noqa: E402
 
+from . import settings  # noqa: E402
 from .problem_form import ProblemForm  # noqa: E402
+from .result_check import check_displayable  # noqa: E402
 from .solve_worker import SolveWorker, start  # noqa: E402
+from .theme import LIGHT, text_color  # noqa: E402
 
 METRIC_NAMES = {"a": ("a = ∫MA dt", "%·s"), "b": ("b = ∫MF dt", "%·s"), "c": ("c = ∫B dt", "1"),
                 "a_over_b": ("a/b", "1"), "a_over_c": ("a/c", "%·s"), "a_over_bc": ("a/(b·c)", "1")}
 PULSE_STATES = [("F", "N", 1.0), ("CN", "1", 1.0), ("A", "N/s", 1.0), ("Km", "1", 1.0), ("tau1", "ms", 1000.0)]
+TITLE = "fatigue-opt — optimal strategies of muscle force under fatigue"
+OPENED_BY_SUFFIX = {".toml": "problem", ".json": "result"}
 
 
 class PlotCanvas(FigureCanvasQTAgg):
+    """A figure that follows the widget's size: its tight layout is redone at every draw."""
+
     def __init__(self, height: float = 5.0):
-        super().__init__(Figure(figsize=(7.0, height), dpi=100))
+        super().__init__(Figure(figsize=(7.0, height), dpi=100, layout="tight"))
+        self.setMinimumSize(320, 240)
 
 
 class MainWindow(QMainWindow):
@@ -40,7 +51,7 @@ class MainWindow(QMainWindow):
 
     def __init__(self, fmu_dir: Path | None = None):
         super().__init__()
-        self.setWindowTitle("fatigue-opt — optimal strategies of muscle force under fatigue")
+        self.setWindowTitle(f"{TITLE}[*]")
         self.fmu_dir = fmu_dir
         self.runs: list[tuple[dict, dict | None]] = []  # (result data, baseline data)
         self.current: int | None = None
@@ -48,8 +59,18 @@ class MainWindow(QMainWindow):
         self.worker: SolveWorker | None = None
         self.thread = None
         self.last_error: QMessageBox | None = None
+        self.dialog: QMessageBox | QFileDialog | None = None  # the last dialog opened (scripts and tests)
+        self.problem_path: Path | None = None  # where Save writes the problem
+        self.solve_clock = QElapsedTimer()
+        self.clock_timer = QTimer(self)
+        self.clock_timer.setInterval(200)
+        self.clock_timer.timeout.connect(self._show_solve_time)
+        self.setAcceptDrops(True)
+        self.form_valid = False
         self._build()
         self._menus()
+        self._restore_layout()
+        self._update_run_actions()
 
     # -- layout -----------------------------------------------------------------------------
 
@@ -67,6 +88,7 @@ class MainWindow(QMainWindow):
         self.status.setWordWrap(True)
         self.run_list = QListWidget()
         self.run_list.setObjectName("runs")
+        self.run_list.setMinimumHeight(80)
         buttons = QHBoxLayout()
         buttons.addWidget(self.run_button)
         buttons.addWidget(self.cancel_button)
@@ -78,6 +100,13 @@ class MainWindow(QMainWindow):
         left_layout.addWidget(self.status)
         left_layout.addWidget(QLabel("Solved runs (kept; tick to compare):"))
         left_layout.addWidget(self.run_list, 1)
+        # the form scrolls rather than being squeezed on a small screen or at a large scale
+        self.left_panel = QScrollArea()
+        self.left_panel.setObjectName("left")
+        self.left_panel.setWidget(left)
+        self.left_panel.setWidgetResizable(True)
+        self.left_panel.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        self.left_panel.setMinimumWidth(left.minimumSizeHint().width() + 24)
 
         self.strategy_canvas = PlotCanvas(6.0)
         self.history_canvas = PlotCanvas(3.0)
@@ -86,6 +115,7 @@ class MainWindow(QMainWindow):
         self.verdict = QLabel("no certificate yet")
         self.verdict.setObjectName("verdict")
         self.verdict.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.verdict.setWordWrap(True)
         self.conditions = QTableWidget()
         self.compare_canvas = PlotCanvas(6.0)
         self.compare_table = QTableWidget()
@@ -108,40 +138,104 @@ class MainWindow(QMainWindow):
         self.tabs.addTab(certificate, "Certificate")
         self.tabs.addTab(compare, "Compare")
 
-        splitter = QSplitter()
-        splitter.addWidget(left)
-        splitter.addWidget(self.tabs)
-        splitter.setStretchFactor(1, 3)
-        self.setCentralWidget(splitter)
-        self.resize(1400, 900)
+        self.splitter = QSplitter()
+        self.splitter.setObjectName("splitter")
+        self.splitter.addWidget(self.left_panel)
+        self.splitter.addWidget(self.tabs)
+        self.splitter.setStretchFactor(1, 3)
+        self.splitter.setChildrenCollapsible(False)
+        self.setCentralWidget(self.splitter)
+
+        self.iteration_label = QLabel("iteration –")
+        self.iteration_label.setObjectName("iteration")
+        self.time_label = QLabel("solve time –")
+        self.time_label.setObjectName("solve_time")
+        self.statusBar().addPermanentWidget(self.iteration_label)
+        self.statusBar().addPermanentWidget(self.time_label)
 
         self.run_button.clicked.connect(self.start_run)
         self.cancel_button.clicked.connect(self.cancel_run)
-        self.form.validity_changed.connect(lambda ok, _: self.run_button.setEnabled(ok and self.worker is None))
+        self.form.validity_changed.connect(self._on_validity)
+        self.form.edited.connect(lambda: self.setWindowModified(True))
         self.run_list.currentRowChanged.connect(self.show_run)
         self.run_list.itemChanged.connect(lambda _: self.update_comparison())
 
     def _menus(self):
+        self.actions: dict[str, QAction] = {}
+
+        def action(menu, key: str, text: str, slot, shortcut=None) -> QAction:
+            item = QAction(text, self)
+            if shortcut is not None:
+                item.setShortcut(QKeySequence(shortcut))
+            item.triggered.connect(slot)
+            menu.addAction(item)
+            self.actions[key] = item
+            return item
+
         file_menu = self.menuBar().addMenu("&File")
-        for text, slot, shortcut in (("Open problem…", self._open_problem_dialog, "Ctrl+O"),
-                                     ("Save problem…", self._save_problem_dialog, "Ctrl+S"),
-                                     ("Open result…", self._open_result_dialog, None),
-                                     ("Save result…", self._save_result_dialog, None),
-                                     ("Export PDF report…", self._export_dialog, "Ctrl+E"),
-                                     ("Quit", self.close, "Ctrl+Q")):
-            action = QAction(text, self)
-            if shortcut:
-                action.setShortcut(shortcut)
-            action.triggered.connect(slot)
-            file_menu.addAction(action)
+        action(file_menu, "open_problem", "&Open problem…", self._open_problem_dialog, QKeySequence.StandardKey.Open)
+        action(file_menu, "open_result", "Open &result…", self._open_result_dialog, "Ctrl+Shift+O")
+        self.recent_menu = file_menu.addMenu("Open r&ecent")
+        self.recent_menu.aboutToShow.connect(self._fill_recent_menu)
+        file_menu.addSeparator()
+        action(file_menu, "save_problem", "&Save problem", self._save_problem, QKeySequence.StandardKey.Save)
+        action(file_menu, "save_problem_as", "Save problem &as…", self._save_problem_dialog, "Ctrl+Shift+S")
+        action(file_menu, "save_result", "Save res&ult…", self._save_result_dialog)
+        action(file_menu, "export", "&Export PDF report…", self._export_dialog, "Ctrl+E")
+        file_menu.addSeparator()
+        action(file_menu, "quit", "&Quit", self.close, QKeySequence.StandardKey.Quit)
+        run_menu = self.menuBar().addMenu("&Run")
+        action(run_menu, "run", "&Run", self.start_run, "Ctrl+R")
+        action(run_menu, "cancel", "&Cancel", self.cancel_run, Qt.Key.Key_Escape).setEnabled(False)
         self.seed_menu = self.menuBar().addMenu("&Seeds")
         for path in sorted(paths.PROBLEMS.glob("*.toml")):
             problem = load_problem(path)
-            action = QAction(f"{problem.name} — {problem.title or path.stem}", self)
-            action.triggered.connect(lambda checked=False, p=path: self.open_problem(p))
-            self.seed_menu.addAction(action)
+            item = QAction(f"{problem.name} — {problem.title or path.stem}", self)
+            item.triggered.connect(lambda checked=False, p=path: self.open_problem(p))
+            self.seed_menu.addAction(item)
+        help_menu = self.menuBar().addMenu("&Help")
+        action(help_menu, "about", "&About fatigue-opt", self.show_about)
+        self._fill_recent_menu()
 
-    # -- errors -----------------------------------------------------------------------------
+    def _on_validity(self, ok: bool, _message: str):
+        self.form_valid = ok
+        if hasattr(self, "actions"):
+            self._update_run_actions()
+
+    def _update_run_actions(self):
+        idle = self.worker is None
+        self.run_button.setEnabled(idle and self.form_valid)
+        self.actions["run"].setEnabled(idle and self.form_valid)
+        self.cancel_button.setEnabled(not idle)
+        self.actions["cancel"].setEnabled(not idle)
+
+    # -- remembered between sessions ----------------------------------------------------------
+
+    def _restore_layout(self):
+        store = settings.store()
+        geometry, state, split = store.value("geometry"), store.value("state"), store.value("splitter")
+        if geometry is None or not self.restoreGeometry(geometry):
+            screen = self.screen().availableGeometry()
+            self.resize(min(1400, int(0.95 * screen.width())), min(900, int(0.92 * screen.height())))
+        if state is not None:
+            self.restoreState(state)
+        if split is not None:
+            self.splitter.restoreState(split)
+
+    def _save_layout(self):
+        store = settings.store()
+        store.setValue("geometry", self.saveGeometry())
+        store.setValue("state", self.saveState())
+        store.setValue("splitter", self.splitter.saveState())
+
+    def _fill_recent_menu(self):
+        self.recent_menu.clear()
+        for path in settings.recent_files():
+            item = self.recent_menu.addAction(str(path))
+            item.triggered.connect(lambda checked=False, p=path: self.open_file(p))
+        self.recent_menu.setEnabled(bool(self.recent_menu.actions()))
+
+    # -- errors and dialogs -------------------------------------------------------------------
 
     def show_error(self, title: str, message: str):
         """A dialog with the message; non-blocking, so that scripts and tests can read and close it."""
@@ -151,7 +245,56 @@ class MainWindow(QMainWindow):
         self.last_error = box
         self.status.setText(f"{title}: {message}")
 
+    def show_about(self):
+        found = {"fatigue-opt": "", **versions(), "PySide6": pyside_version, "Qt": qVersion()}
+        lines = [f"{name} {version}" for name, version in found.items() if version]
+        for model in MODELS:
+            fmu = paths.fmu_path(model, self.fmu_dir)
+            lines.append(f"{model}.fmu SHA-256: {sha256(fmu) if fmu.is_file() else 'not built yet'}")
+        box = QMessageBox(QMessageBox.Icon.Information, "About fatigue-opt",
+                          "fatigue-opt — optimal strategies of muscle force under fatigue", QMessageBox.StandardButton.Ok,
+                          self)
+        box.setObjectName("about")
+        box.setInformativeText("\n".join(lines))
+        box.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        box.open()
+        self.dialog = box
+
+    def _ask_path(self, title: str, name_filter: str, on_chosen, save: bool = False, directory: bool = False,
+                  suggested: str = ""):
+        """Qt's own file dialog, window-modal and non-blocking: `on_chosen(path)` when accepted."""
+        dialog = QFileDialog(self, title, str(settings.last_directory(paths.PROBLEMS if not save else Path.cwd())))
+        dialog.setOption(QFileDialog.Option.DontUseNativeDialog)
+        dialog.setObjectName("file_dialog")
+        if directory:
+            dialog.setFileMode(QFileDialog.FileMode.Directory)
+            dialog.setOption(QFileDialog.Option.ShowDirsOnly)
+        elif save:
+            dialog.setAcceptMode(QFileDialog.AcceptMode.AcceptSave)
+            dialog.setDefaultSuffix(name_filter.rsplit("*.", 1)[-1].rstrip(")"))
+            dialog.selectFile(suggested)
+        else:
+            dialog.setFileMode(QFileDialog.FileMode.ExistingFile)
+        if name_filter:
+            dialog.setNameFilter(name_filter)
+        dialog.fileSelected.connect(lambda path: on_chosen(Path(path)) if path else None)
+        dialog.open()
+        self.dialog = dialog
+
     # -- files ------------------------------------------------------------------------------
+
+    def open_file(self, path) -> bool:
+        """A problem (.toml) or a result (.json), by its suffix: the recent files and drops."""
+        path = Path(path)
+        kind = OPENED_BY_SUFFIX.get(path.suffix.lower())
+        if kind is None:
+            self.show_error("Cannot open the file", f"{path}: expected a problem (.toml) or a result (.json)")
+            return False
+        if not path.is_file():
+            settings.forget_file(path)
+            self.show_error("Cannot open the file", f"{path}: no such file")
+            return False
+        return self.open_problem(path) if kind == "problem" else self.open_result(path)
 
     def open_problem(self, path) -> bool:
         try:
@@ -159,6 +302,13 @@ class MainWindow(QMainWindow):
         except ProblemError as exc:
             self.show_error("Cannot open the problem", str(exc))
             return False
+        path = Path(path)
+        if path.resolve().parent != paths.PROBLEMS.resolve():  # a seed is not overwritten by Save
+            settings.remember_file(path)
+            self.problem_path = path
+        else:
+            self.problem_path = None
+        self.setWindowModified(False)
         self.status.setText(f"problem {path}")
         return True
 
@@ -168,23 +318,35 @@ class MainWindow(QMainWindow):
         except (ProblemError, OSError) as exc:
             self.show_error("Cannot save the problem", str(exc))
             return False
+        self.problem_path = Path(path)
+        settings.remember_file(self.problem_path)
+        self.setWindowModified(False)
         self.status.setText(f"saved {path}")
         return True
 
     def open_result(self, path) -> bool:
         try:
             data = load_result(path)
+            check_displayable(data, str(path))
         except ResultError as exc:
             self.show_error("Cannot open the result", str(exc))
             return False
+        settings.remember_file(Path(path))
         self.add_run(data, None)
+        self.status.setText(f"result {path}")
         return True
 
     def save_result(self, directory) -> bool:
         if self.current is None:
             self.show_error("Nothing to save", "solve a problem first")
             return False
-        write_result(self.runs[self.current][0], Path(directory))
+        try:
+            write_result(self.runs[self.current][0], Path(directory))
+        except OSError as exc:
+            self.show_error("Cannot save the result", f"{directory}: {exc.strerror or exc}")
+            return False
+        settings.remember_directory(Path(directory))
+        self.status.setText(f"result saved into {directory}")
         return True
 
     def export_report(self, path) -> bool:
@@ -199,33 +361,57 @@ class MainWindow(QMainWindow):
         except Exception as exc:  # the earlier report stays: the writer renames only on success
             self.show_error("Cannot write the report", f"{type(exc).__name__}: {exc}")
             return False
+        settings.remember_directory(Path(path).parent)
         self.status.setText(f"report written to {path}")
         return True
 
     def _open_problem_dialog(self):
-        path, _ = QFileDialog.getOpenFileName(self, "Open problem", str(paths.PROBLEMS), "Problem files (*.toml)")
-        if path:
-            self.open_problem(path)
+        self._ask_path("Open problem", "Problem files (*.toml)", self.open_problem)
 
-    def _save_problem_dialog(self):
-        path, _ = QFileDialog.getSaveFileName(self, "Save problem", "problem.toml", "Problem files (*.toml)")
-        if path:
-            self.save_problem(path)
+    def _save_problem(self):
+        if self.problem_path is None:
+            self._save_problem_dialog()
+        else:
+            self.save_problem(self.problem_path)
+
+    def _save_problem_dialog(self, then=None):
+        def chosen(path):
+            if self.save_problem(path) and then is not None:
+                then()
+
+        self._ask_path("Save problem", "Problem files (*.toml)", chosen, save=True,
+                       suggested=f"{self.form.edit('meta.name').text() or 'problem'}.toml")
 
     def _open_result_dialog(self):
-        path, _ = QFileDialog.getOpenFileName(self, "Open result", "", "Result files (*.json)")
-        if path:
-            self.open_result(path)
+        self._ask_path("Open result", "Result files (*.json)", self.open_result)
 
     def _save_result_dialog(self):
-        directory = QFileDialog.getExistingDirectory(self, "Save result into")
-        if directory:
-            self.save_result(directory)
+        self._ask_path("Save result into", "", self.save_result, directory=True)
 
     def _export_dialog(self):
-        path, _ = QFileDialog.getSaveFileName(self, "Export report", "report.pdf", "PDF (*.pdf)")
-        if path:
-            self.export_report(path)
+        name = self.runs[self.current][0]["problem"]["meta"]["name"] if self.current is not None else "report"
+        self._ask_path("Export report", "PDF (*.pdf)", self.export_report, save=True, suggested=f"{name}.pdf")
+
+    def dragEnterEvent(self, event):
+        if self._dropped_file(event.mimeData()) is not None:
+            event.acceptProposedAction()
+        else:
+            event.ignore()
+
+    def dropEvent(self, event):
+        path = self._dropped_file(event.mimeData())
+        if path is not None:
+            event.acceptProposedAction()
+            self.open_file(path)
+
+    @staticmethod
+    def _dropped_file(mime) -> Path | None:
+        """The one local problem or result file dropped, or None."""
+        urls = mime.urls() if mime.hasUrls() else []
+        if len(urls) != 1 or not urls[0].isLocalFile():
+            return None
+        path = Path(urls[0].toLocalFile())
+        return path if path.suffix.lower() in OPENED_BY_SUFFIX else None
 
     # -- running ----------------------------------------------------------------------------
 
@@ -251,8 +437,11 @@ class MainWindow(QMainWindow):
         gc.collect()
         gc.disable()
         self.thread = start(self.worker)
-        self.run_button.setEnabled(False)
-        self.cancel_button.setEnabled(True)
+        self._update_run_actions()
+        self.solve_clock.start()
+        self.clock_timer.start()
+        self.iteration_label.setText("iteration 0")
+        self._show_solve_time()
         self.progress.setRange(0, 0)  # busy: the number of iterations is not known in advance
         self.progress.setFormat("solving")
 
@@ -261,8 +450,13 @@ class MainWindow(QMainWindow):
             self.worker.cancel()
             self.status.setText("cancelling: the solver stops at its next iteration and keeps the best point")
 
+    def _show_solve_time(self, seconds: float | None = None):
+        seconds = self.solve_clock.elapsed() / 1000 if seconds is None else seconds
+        self.time_label.setText(f"solve time {seconds:.2f} s")
+
     def _on_progress(self, iteration: int, objective: float):
         self.history.append(objective)
+        self.iteration_label.setText(f"iteration {iteration}")
         self.status.setText(f"iteration {iteration}, objective J = {objective:.10g}")
         if len(self.history) % 5 == 1:
             draw_history(self.history_canvas.figure, self.history)
@@ -275,8 +469,9 @@ class MainWindow(QMainWindow):
         self.worker, self.thread = None, None
         gc.enable()
         gc.collect()
-        self.cancel_button.setEnabled(False)
-        self.run_button.setEnabled(self.form.validate())
+        self.clock_timer.stop()
+        self._show_solve_time()
+        self._update_run_actions()
         self.progress.setRange(0, 1)
         self.progress.setValue(1)
 
@@ -285,7 +480,7 @@ class MainWindow(QMainWindow):
         self.progress.setFormat(data["status"])
         self.add_run(data, baseline)
         self.status.setText(f"{data['problem']['meta']['name']}: {data['status']}, J = {data['objective']:.10g}; "
-                            f"necessary conditions: {data['certificate']['verdict']}")
+                            f"necessary conditions: {data.get('certificate', {}).get('verdict', 'not checked')}")
         self.run_finished.emit(data)
 
     def _on_failed(self, message: str):
@@ -316,6 +511,11 @@ class MainWindow(QMainWindow):
         self._fill_metrics(data, baseline)
         self._fill_certificate(data)
         self.update_comparison()
+        solver = data["solver"]
+        if isinstance(solver.get("iterations"), int):
+            self.iteration_label.setText(f"iteration {solver['iterations']}")
+        if isinstance(solver.get("wall_time"), (int, float)) and math.isfinite(solver["wall_time"]):
+            self._show_solve_time(solver["wall_time"])
 
     def _fill_metrics(self, data: dict, baseline: dict | None):
         rows = [("objective J", data["objective"], baseline["objective"] if baseline else None, "")]
@@ -345,15 +545,18 @@ class MainWindow(QMainWindow):
     def _fill_certificate(self, data: dict):
         certificate = data.get("certificate")
         if not certificate:
-            self.verdict.setText("necessary conditions not checked")
-            self.verdict.setStyleSheet("")
+            self.verdict.setText(f"{data['problem']['meta']['name']}: no certificate in this result — the necessary "
+                                 f"conditions are not checked (fatigue-opt check computes them)")
+            self.verdict.setStyleSheet(f"font-weight: bold; color: {text_color('error')}")
             self.conditions.clear()
+            self.conditions.setRowCount(0)
+            self.conditions.setColumnCount(0)
             return
         holds = certificate["verdict"] == "holds"
         self.verdict.setText(f"{data['problem']['meta']['name']}: necessary conditions "
                              f"{'HOLD' if holds else 'FAIL'} — {data['status']}")
         self.verdict.setStyleSheet(f"font-size: 15pt; font-weight: bold; color: white; padding: 6px; "
-                                   f"background: {'#1a7f37' if holds else '#b42318'}")
+                                   f"background: {LIGHT['ok' if holds else 'error']}")
         rows = certificate["conditions"]
         self.conditions.clear()
         self.conditions.setColumnCount(5)
@@ -365,7 +568,7 @@ class MainWindow(QMainWindow):
             for k, text in enumerate(values):
                 item = QTableWidgetItem(text)
                 if k == 3 and c["verdict"] == "fails":
-                    item.setForeground(QColor("#b42318"))
+                    item.setForeground(QColor(text_color("error")))
                 self.conditions.setItem(r, k, item)
         self.conditions.resizeColumnsToContents()
         self.conditions.horizontalHeader().setStretchLastSection(True)
@@ -406,6 +609,9 @@ class MainWindow(QMainWindow):
         table.resizeColumnsToContents()
 
     def closeEvent(self, event):
+        if self.isWindowModified() and not self._may_discard_changes():
+            event.ignore()
+            return
         if self.worker is not None:  # stop the solve; its thread ends when the solver returns
             self.worker.cancel()
             if self.thread is not None:
@@ -413,7 +619,26 @@ class MainWindow(QMainWindow):
                 self.thread.wait()
             self.worker, self.thread = None, None
             gc.enable()
+        self._save_layout()
         super().closeEvent(event)
+
+    def _may_discard_changes(self) -> bool:
+        """Ask what becomes of the edited problem; True when the window may close now."""
+        buttons = QMessageBox.StandardButton
+        box = QMessageBox(QMessageBox.Icon.Warning, "Unsaved changes", "The problem in the form has unsaved changes.",
+                          buttons.Save | buttons.Discard | buttons.Cancel, self)
+        box.setObjectName("unsaved")
+        box.setInformativeText("Save them before closing?")
+        box.setDefaultButton(buttons.Save)
+        self.dialog = box
+        answer = box.exec()
+        if answer == buttons.Discard:
+            return True
+        if answer == buttons.Save:
+            if self.problem_path is not None:
+                return self.save_problem(self.problem_path)
+            self._save_problem_dialog(then=self.close)  # closes once saved
+        return False
 
 
 def _fmt(value) -> str:

@@ -12,35 +12,47 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QFormLayout, QGroupBox, QHB
 
 from tools.problems import EFFORT_MODEL, PULSE_MODEL, Problem, ProblemError, problem_from_dict, problem_to_dict
 
-# (path in the document, label, unit, kind); kind: number, integer, text, optional number, list
+from .field_docs import BAKIR, THESIS, Field, placeholder, tooltip, unit
+from .theme import INVALID_FIELD, text_color
+
 EFFORT_FIELDS = [
-    (("meta", "name"), "name", "", "text"),
-    (("horizon", "t_final"), "horizon T", "s", "number"),
-    (("control", "intervals"), "intervals N", "", "integer"),
-    (("control", "lower"), "lower bound on B (empty: none)", "1/s", "optional number"),
-    (("control", "upper"), "upper bound on B (empty: none)", "1/s", "optional number"),
-    (("control", "fixed"), "constant B to simulate (empty: optimize)", "1/s", "optional number"),
-    (("control", "initial"), "starting guess for B", "1/s", "number"),
-    (("objective", "weights", "MA"), "weight wA on MA", "", "number"),
-    (("objective", "weights", "MF"), "weight wF on MF", "", "number"),
-    (("objective", "weights", "B2"), "weight wB on B²", "", "number"),
-    (("objective", "exponents", "MA"), "exponent pA on MA", "", "number"),
-    (("objective", "exponents", "MF"), "exponent pF on MF", "", "number"),
-    (("solver", "tolerance"), "integrator tolerance", "", "optional number"),
+    Field(("meta", "name"), "name", "text", empty="problem"),
+    Field(("horizon", "t_final"), "horizon T", "number", unit="s", bounds="> 0", source=THESIS),
+    Field(("control", "intervals"), "intervals N", "integer", bounds="≥ 1",
+          source="B piecewise constant on N equal intervals of [0, T]"),
+    Field(("control", "lower"), "lower bound on B", "optional number", "B", empty="none"),
+    Field(("control", "upper"), "upper bound on B", "optional number", "B", bounds="≥ lower", empty="none"),
+    Field(("control", "fixed"), "constant B to simulate", "optional number", "B", bounds="within [lower, upper]",
+          empty="none: optimize B"),
+    Field(("control", "initial"), "starting guess for B", "number", "B"),
+    Field(("objective", "weights", "MA"), "weight wA on MA", "number", "MA", unit="", source=THESIS),
+    Field(("objective", "weights", "MF"), "weight wF on MF", "number", "MF", unit="", source=THESIS),
+    Field(("objective", "weights", "B2"), "weight wB on B²", "number", "B", unit="", source=THESIS),
+    Field(("objective", "exponents", "MA"), "exponent pA on MA", "number", "pA", bounds="> 0", source=THESIS),
+    Field(("objective", "exponents", "MF"), "exponent pF on MF", "number", "pF", bounds="> 0", source=THESIS),
+    Field(("solver", "tolerance"), "integrator tolerance", "optional number", unit="", bounds="> 0",
+          source="relative tolerance of the FMU's integrator"),
 ]
 PULSE_FIELDS = [
-    (("meta", "name"), "name", "", "text"),
-    (("horizon", "t_final"), "train duration T", "s", "number"),
-    (("pulses", "count"), "pulses n", "", "integer"),
-    (("pulses", "min_interval"), "minimum interpulse I_m", "s", "number"),
-    (("pulses", "times"), "pulse times (empty: evenly spread)", "s", "list"),
-    (("pulses", "amplitudes"), "amplitudes (empty: all 1)", "1", "list"),
-    (("objective_pulses", "weights", "F"), "weight on F(T)", "1/N", "optional number"),
-    (("objective_pulses", "weights", "A"), "weight on A(T)", "s/N", "optional number"),
-    (("objective_pulses", "weights", "Km"), "weight on Km(T)", "", "optional number"),
-    (("objective_pulses", "weights", "tau1"), "weight on tau1(T)", "1/s", "optional number"),
-    (("solver", "starts"), "multi-start count", "", "optional integer"),
-    (("solver", "tolerance"), "integrator tolerance", "", "optional number"),
+    Field(("meta", "name"), "name", "text", empty="problem"),
+    Field(("horizon", "t_final"), "train duration T", "number", unit="s", bounds="> 0", source=BAKIR),
+    Field(("pulses", "count"), "pulses n", "integer", "n", bounds="n·I_m ≤ T", source=BAKIR),
+    Field(("pulses", "min_interval"), "minimum interpulse I_m", "number", unit="s", bounds="> 0", source=BAKIR),
+    Field(("pulses", "times"), "pulse times t_i", "list", "t_pulse", bounds="n values, t₁ = 0, gaps ≥ I_m",
+          empty="evenly spread"),
+    Field(("pulses", "amplitudes"), "amplitudes eta_i", "list", "eta", bounds="n values", empty="all 1"),
+    Field(("objective_pulses", "weights", "F"), "weight on F(T)", "optional number", "F", "per variable",
+          source=BAKIR, empty="1 if all weights are empty"),
+    Field(("objective_pulses", "weights", "A"), "weight on A(T)", "optional number", "A", "per variable",
+          source=BAKIR, empty="0"),
+    Field(("objective_pulses", "weights", "Km"), "weight on Km(T)", "optional number", "Km", "per variable",
+          source=BAKIR, empty="0"),
+    Field(("objective_pulses", "weights", "tau1"), "weight on tau1(T)", "optional number", "tau1", "per variable",
+          source=BAKIR, empty="0"),
+    Field(("solver", "starts"), "multi-start count", "optional integer", unit="", bounds="≥ 1",
+          source="random starts of SLSQP; the best is kept"),
+    Field(("solver", "tolerance"), "integrator tolerance", "optional number", unit="", bounds="> 0",
+          source="relative tolerance of the FMU's integrator"),
 ]
 
 
@@ -90,43 +102,51 @@ def _parse(text: str, kind: str, label: str):
 
 
 class FieldsPanel(QWidget):
-    changed = Signal()
+    changed = Signal()  # any change of a field, also by fill()
+    edited = Signal()  # a change made by the user
 
-    def __init__(self, fields):
+    def __init__(self, fields: list[Field], model: str):
         super().__init__()
         self.fields = fields
         self.edits: dict[tuple, QLineEdit] = {}
         layout = QFormLayout(self)
-        for path, label, unit, kind in fields:
+        layout.setFieldGrowthPolicy(QFormLayout.FieldGrowthPolicy.AllNonFixedFieldsGrow)
+        for field in fields:
             edit = QLineEdit()
-            edit.setObjectName(".".join(path))
-            edit.setToolTip(f"{'.'.join(path)} ({unit or 'no unit'})")
+            edit.setObjectName(".".join(field.path))
+            edit.setToolTip(tooltip(field, model))
+            edit.setPlaceholderText(placeholder(field, model))
+            edit.textEdited.connect(self.edited)
             edit.textChanged.connect(self.changed)
+            label = QLabel(field.label)
+            label.setToolTip(edit.toolTip())
+            label.setBuddy(edit)
             row = QHBoxLayout()
-            row.addWidget(edit)
-            row.addWidget(QLabel(unit or " "))
+            row.addWidget(edit, 1)
+            row.addWidget(QLabel(unit(field, model) or " "))
             layout.addRow(label, row)
-            self.edits[path] = edit
+            self.edits[field.path] = edit
 
     def fill(self, doc: dict):
-        for path, *_ in self.fields:
-            edit = self.edits[path]
+        for field in self.fields:
+            edit = self.edits[field.path]
             edit.blockSignals(True)
-            edit.setText(_format(_get(doc, path)))
+            edit.setText(_format(_get(doc, field.path)))
             edit.blockSignals(False)
 
     def read(self, doc: dict) -> list[str]:
         errors = []
-        for path, label, unit, kind in self.fields:
+        for field in self.fields:
+            edit = self.edits[field.path]
             try:
-                value = _parse(self.edits[path].text(), kind, label)
+                value = _parse(edit.text(), field.kind, field.label)
             except FieldError as exc:
                 errors.append(str(exc))
-                self.edits[path].setStyleSheet("background: #fde2e1")
+                edit.setStyleSheet(INVALID_FIELD)
                 continue
-            self.edits[path].setStyleSheet("")
+            edit.setStyleSheet("")
             if value is not None:
-                _set(doc, path, value)
+                _set(doc, field.path, value)
         return errors
 
     def mark(self, key: str):
@@ -136,21 +156,22 @@ class FieldsPanel(QWidget):
             own = f"[{'.'.join(path[:-1])}] {path[-1]}"
             group = f"[{'.'.join(path[:-2])}] {path[-2]}" if len(path) > 2 else None
             if key in (own, group):
-                edit.setStyleSheet("background: #fde2e1")
+                edit.setStyleSheet(INVALID_FIELD)
 
 
 class ProblemForm(QGroupBox):
     """Model choice and the fields of its problem; `problem()` is the validated problem."""
 
     validity_changed = Signal(bool, str)
+    edited = Signal()  # the user changed something (not set_problem)
 
     def __init__(self):
         super().__init__("Problem")
         self.model = QComboBox()
         self.model.setObjectName("model")
         self.model.addItems([EFFORT_MODEL, PULSE_MODEL])
-        self.effort = FieldsPanel(EFFORT_FIELDS)
-        self.pulses = FieldsPanel(PULSE_FIELDS)
+        self.effort = FieldsPanel(EFFORT_FIELDS, EFFORT_MODEL)
+        self.pulses = FieldsPanel(PULSE_FIELDS, PULSE_MODEL)
         self.optimize_times = QCheckBox("optimize the pulse times")
         self.optimize_amplitudes = QCheckBox("optimize the amplitudes")
         pulse_page = QWidget()
@@ -172,10 +193,13 @@ class ProblemForm(QGroupBox):
         self._extra: dict = {}  # keys of the document the form has no field for (kept on save)
         self._problem: Problem | None = None
         self.model.currentIndexChanged.connect(self._model_changed)
+        self.model.activated.connect(lambda _: self.edited.emit())
         for widget in (self.effort, self.pulses):
             widget.changed.connect(self.validate)
+            widget.edited.connect(self.edited)
         for box in (self.optimize_times, self.optimize_amplitudes):
             box.toggled.connect(self.validate)
+            box.clicked.connect(lambda _: self.edited.emit())
 
     def _model_changed(self, index: int):
         self.stack.setCurrentIndex(index)
@@ -225,7 +249,7 @@ class ProblemForm(QGroupBox):
                 errors = [str(exc).removeprefix("form: ")]
         message = "valid" if not errors else errors[0]
         self.status.setText(("✔ " if not errors else "✖ ") + message)
-        self.status.setStyleSheet("color: #1a7f37" if not errors else "color: #b42318")
+        self.status.setStyleSheet(f"color: {text_color('ok' if not errors else 'error')}")
         self.validity_changed.emit(not errors, message)
         return not errors
 

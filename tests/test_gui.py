@@ -1,4 +1,5 @@
-"""The desktop tool, driven through its real widgets under QT_QPA_PLATFORM=offscreen."""
+"""The desktop tool, driven through its real widgets under QT_QPA_PLATFORM=offscreen (and, run
+again by test_gui_xserver.py, on a real X server)."""
 from __future__ import annotations
 
 import os
@@ -9,7 +10,7 @@ import pytest
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
-from PySide6.QtCore import Qt, QTimer  # noqa: E402
+from PySide6.QtCore import QSettings, Qt, QTimer  # noqa: E402
 
 from gui.main_window import MainWindow  # noqa: E402
 from tools import paths  # noqa: E402
@@ -18,13 +19,21 @@ from tools.problems import load_problem, problem_to_dict  # noqa: E402
 RUN_TIMEOUT = 120_000  # ms
 
 
+@pytest.fixture(autouse=True)
+def own_settings(tmp_path):
+    """Recent files, directories and the window layout go to a temporary directory, never
+    into the user's configuration."""
+    QSettings.setPath(QSettings.Format.IniFormat, QSettings.Scope.UserScope, str(tmp_path / "config"))
+    yield tmp_path / "config"
+
+
 @pytest.fixture
 def window(qtbot, fmu_dir):
     w = MainWindow(fmu_dir)
-    qtbot.addWidget(w)
+    # the edits of a test are not to be saved: no prompt on close
+    qtbot.addWidget(w, before_close_func=lambda w: w.setWindowModified(False))
     w.show()
     yield w
-    w.close()
 
 
 def type_into(qtbot, edit, text: str):
@@ -163,7 +172,7 @@ def test_gui_command_solves_saves_a_screenshot_and_exits(fmu_dir, tmp_path):
     done = subprocess.run([sys.executable, "-m", "tools.cli", "--fmu-dir", str(fmu_dir), "gui",
                            str(paths.PROBLEMS / "j1.toml"), "--run", "--screenshot", str(shot)],
                           capture_output=True, text=True, timeout=300,
-                          env={**os.environ, "QT_QPA_PLATFORM": "offscreen"})
+                          env={**os.environ, "QT_QPA_PLATFORM": "offscreen", "XDG_CONFIG_HOME": str(tmp_path)})
     assert done.returncode == 0, done.stderr
     from PySide6.QtGui import QImage
 
