@@ -44,6 +44,23 @@ class PlotCanvas(FigureCanvasQTAgg):
         super().__init__(Figure(figsize=(7.0, height), dpi=100, layout="tight"))
         self.setMinimumSize(320, 240)
 
+    def draw(self):
+        super().draw()
+        if self._shrink_wide_titles():  # drawn again with the titles that fit
+            super().draw()
+
+    def _shrink_wide_titles(self) -> bool:
+        """A title that reaches outside the figure gets a smaller font, rather than being cut."""
+        renderer, box = self.get_renderer(), self.figure.bbox
+        changed = False
+        for ax in self.figure.axes:
+            extent = ax.title.get_window_extent(renderer)
+            if extent.width and (extent.x0 < box.x0 or extent.x1 > box.x1):
+                room = 2 * min(extent.x0 + extent.width / 2 - box.x0, box.x1 - extent.x0 - extent.width / 2)
+                ax.title.set_fontsize(max(5.0, ax.title.get_fontsize() * 0.97 * room / extent.width))
+                changed = True
+        return changed
+
 
 class MainWindow(QMainWindow):
     run_finished = Signal(dict)  # the result data of a finished solve
@@ -167,7 +184,7 @@ class MainWindow(QMainWindow):
             item = QAction(text, self)
             if shortcut is not None:
                 item.setShortcut(QKeySequence(shortcut))
-            item.triggered.connect(slot)
+            item.triggered.connect(lambda checked=False: slot())  # not the checked flag as an argument
             menu.addAction(item)
             self.actions[key] = item
             return item
@@ -183,7 +200,7 @@ class MainWindow(QMainWindow):
         action(file_menu, "save_result", "Save res&ult…", self._save_result_dialog)
         action(file_menu, "export", "&Export PDF report…", self._export_dialog, "Ctrl+E")
         file_menu.addSeparator()
-        action(file_menu, "quit", "&Quit", self.close, QKeySequence.StandardKey.Quit)
+        action(file_menu, "quit", "&Quit", self.close, "Ctrl+Q")
         run_menu = self.menuBar().addMenu("&Run")
         action(run_menu, "run", "&Run", self.start_run, "Ctrl+R")
         action(run_menu, "cancel", "&Cancel", self.cancel_run, Qt.Key.Key_Escape).setEnabled(False)

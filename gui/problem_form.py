@@ -15,8 +15,9 @@ from tools.problems import EFFORT_MODEL, PULSE_MODEL, Problem, ProblemError, pro
 from .field_docs import BAKIR, THESIS, Field, placeholder, tooltip, unit
 from .theme import INVALID_FIELD, text_color
 
+NAME = "the problem's name in the run list, the reports and the result file"
 EFFORT_FIELDS = [
-    Field(("meta", "name"), "name", "text", empty="problem"),
+    Field(("meta", "name"), "name", "text", source=NAME, empty="problem"),
     Field(("horizon", "t_final"), "horizon T", "number", unit="s", bounds="> 0", source=THESIS),
     Field(("control", "intervals"), "intervals N", "integer", bounds="≥ 1",
           source="B piecewise constant on N equal intervals of [0, T]"),
@@ -34,7 +35,7 @@ EFFORT_FIELDS = [
           source="relative tolerance of the FMU's integrator"),
 ]
 PULSE_FIELDS = [
-    Field(("meta", "name"), "name", "text", empty="problem"),
+    Field(("meta", "name"), "name", "text", source=NAME, empty="problem"),
     Field(("horizon", "t_final"), "train duration T", "number", unit="s", bounds="> 0", source=BAKIR),
     Field(("pulses", "count"), "pulses n", "integer", "n", bounds="n·I_m ≤ T", source=BAKIR),
     Field(("pulses", "min_interval"), "minimum interpulse I_m", "number", unit="s", bounds="> 0", source=BAKIR),
@@ -86,10 +87,8 @@ def _parse(text: str, kind: str, label: str):
     text = text.strip()
     if kind == "text":
         return text
-    if not text:
-        if kind.startswith("optional") or kind == "list":
-            return None
-        raise FieldError(f"{label}: a value is needed")
+    if not text:  # left out of the document: the problem reader's default (the placeholder says it)
+        return None
     try:
         if kind.endswith("integer"):
             return int(text)

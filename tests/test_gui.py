@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -17,6 +18,12 @@ from tools import paths  # noqa: E402
 from tools.problems import load_problem, problem_to_dict  # noqa: E402
 
 RUN_TIMEOUT = 120_000  # ms
+GIVEN_FMUS = os.environ.get("FATIGUE_OPT_TEST_FMUS")  # test_gui_xserver.py's child run reuses the parent's FMUs
+
+if GIVEN_FMUS:
+    @pytest.fixture(scope="session")
+    def fmu_dir():
+        return Path(GIVEN_FMUS)
 
 
 @pytest.fixture(autouse=True)
