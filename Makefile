@@ -4,17 +4,28 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# Debian packages: a C compiler for the FMUs and the libraries Qt needs without a screen.
-APT_PACKAGES := gcc libc6-dev libegl1 libgl1 libxkbcommon0 libfontconfig1 libglib2.0-0 libdbus-1-3
-# For looking at what the project produces (make look-tools): PDF pages as PNG, a real X display.
-LOOK_PACKAGES := poppler-utils xvfb
+# Debian packages: a C compiler for the FMUs and the libraries Qt needs without a screen,
+QT_PACKAGES := libegl1 libgl1 libxkbcommon0 libfontconfig1 libglib2.0-0 libdbus-1-3
+# those Qt's xcb platform plugin links against (ldd of PySide6's libqxcb.so and libQt6XcbQpa.so.6)
+# for a window on an X display, and its Wayland plugin's client libraries,
+XCB_PACKAGES := libx11-6 libx11-xcb1 libxcb1 libxcb-cursor0 libxcb-glx0 libxcb-icccm4 libxcb-image0 \
+	libxcb-keysyms1 libxcb-randr0 libxcb-render0 libxcb-render-util0 libxcb-shape0 libxcb-shm0 libxcb-sync1 \
+	libxcb-util1 libxcb-xfixes0 libxcb-xkb1 libxkbcommon-x11-0
+WAYLAND_PACKAGES := libwayland-client0 libwayland-cursor0 libwayland-egl1
+# and what the tests of the desktop tool on a real X server use: Xvfb, xwininfo, ImageMagick's import.
+XTEST_PACKAGES := xvfb x11-utils imagemagick
+APT_PACKAGES := gcc libc6-dev $(QT_PACKAGES) $(XCB_PACKAGES) $(WAYLAND_PACKAGES) $(XTEST_PACKAGES)
+# For looking at what the project produces (make look-tools): PDF pages as PNG.
+LOOK_PACKAGES := poppler-utils
 
 .PHONY: demo test bench fmus system-deps look-tools clean
 
-demo: $(STAMP)
+# system-deps first also where the venv exists already: a package added here gets installed
+demo: system-deps $(STAMP)
 	$(BIN)/fatigue-opt demo --out out/demo
 
-test: $(STAMP)
+# the GUI tests run offscreen here; tests/test_gui_xserver.py runs them again on an Xvfb (xcb)
+test: system-deps $(STAMP)
 	QT_QPA_PLATFORM=offscreen $(BIN)/python -m pytest -q
 
 bench: $(STAMP)

@@ -41,25 +41,34 @@ class PlotCanvas(FigureCanvasQTAgg):
     """A figure that follows the widget's size: its tight layout is redone at every draw."""
 
     def __init__(self, height: float = 5.0):
-        super().__init__(Figure(figsize=(7.0, height), dpi=100, layout="tight"))
+        super().__init__(Figure(figsize=(7.0, height), dpi=100))
         self.setMinimumSize(320, 240)
 
     def draw(self):
+        # tools.plotting lays a figure out once (fig.tight_layout(), which leaves no engine):
+        # the canvas redoes the layout at every draw, so that the plot follows the window
+        self.figure.set_layout_engine("tight")
         super().draw()
-        if self._shrink_wide_titles():  # drawn again with the titles that fit
+        for _ in range(3):  # the tight layout works with the previous draw's ticks and labels: settle it
+            if not self._outside():
+                break
+            self._shrink_wide_titles()
             super().draw()
 
-    def _shrink_wide_titles(self) -> bool:
-        """A title that reaches outside the figure gets a smaller font, rather than being cut."""
+    def _outside(self) -> list:
+        """The axes whose ticks, labels or title reach outside the figure."""
         renderer, box = self.get_renderer(), self.figure.bbox
-        changed = False
-        for ax in self.figure.axes:
-            extent = ax.title.get_window_extent(renderer)
-            if extent.width and (extent.x0 < box.x0 or extent.x1 > box.x1):
-                room = 2 * min(extent.x0 + extent.width / 2 - box.x0, box.x1 - extent.x0 - extent.width / 2)
-                ax.title.set_fontsize(max(5.0, ax.title.get_fontsize() * 0.97 * room / extent.width))
-                changed = True
-        return changed
+        return [ax for ax in self.figure.axes if (lambda t: t.x0 < box.x0 - 1 or t.x1 > box.x1 + 1 or t.y0 < box.y0 - 1
+                                                  or t.y1 > box.y1 + 1)(ax.get_tightbbox(renderer))]
+
+    def _shrink_wide_titles(self):
+        """A title wider than its axes gets a smaller font: the tight layout gives a long title
+        the room it needs and leaves too little for the axes' labels."""
+        renderer = self.get_renderer()
+        for ax in self._outside():
+            title = ax.title.get_window_extent(renderer)
+            if title.width > ax.bbox.width:
+                ax.title.set_fontsize(max(5.0, ax.title.get_fontsize() * 0.95 * ax.bbox.width / title.width))
 
 
 class MainWindow(QMainWindow):
@@ -236,8 +245,9 @@ class MainWindow(QMainWindow):
             self.resize(min(1400, int(0.95 * screen.width())), min(900, int(0.92 * screen.height())))
         if state is not None:
             self.restoreState(state)
-        if split is not None:
-            self.splitter.restoreState(split)
+        if split is None or not self.splitter.restoreState(split):
+            left = max(self.left_panel.minimumWidth(), int(0.32 * self.width()))
+            self.splitter.setSizes([left, self.width() - left])
 
     def _save_layout(self):
         store = settings.store()

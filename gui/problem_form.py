@@ -43,7 +43,7 @@ PULSE_FIELDS = [
           empty="evenly spread"),
     Field(("pulses", "amplitudes"), "amplitudes eta_i", "list", "eta", bounds="n values", empty="all 1"),
     Field(("objective_pulses", "weights", "F"), "weight on F(T)", "optional number", "F", "per variable",
-          source=BAKIR, empty="1 if all weights are empty"),
+          source=BAKIR, empty="1 if all are empty"),
     Field(("objective_pulses", "weights", "A"), "weight on A(T)", "optional number", "A", "per variable",
           source=BAKIR, empty="0"),
     Field(("objective_pulses", "weights", "Km"), "weight on Km(T)", "optional number", "Km", "per variable",
@@ -120,11 +120,17 @@ class FieldsPanel(QWidget):
             label = QLabel(field.label)
             label.setToolTip(edit.toolTip())
             label.setBuddy(edit)
+            unit_label = QLabel(unit(field, model) or " ")
+            unit_label.setObjectName("unit")
             row = QHBoxLayout()
             row.addWidget(edit, 1)
-            row.addWidget(QLabel(unit(field, model) or " "))
+            row.addWidget(unit_label)
             layout.addRow(label, row)
             self.edits[field.path] = edit
+        units = self.findChildren(QLabel, "unit")
+        width = max(u.sizeHint().width() for u in units)
+        for u in units:  # one column of units: the fields line up
+            u.setMinimumWidth(width)
 
     def fill(self, doc: dict):
         for field in self.fields:

@@ -107,14 +107,14 @@ def test_ctrl_o_opens_a_problem_through_the_file_dialog_and_remembers_it(qtbot, 
 
 
 def test_edit_with_the_keyboard_run_with_ctrl_r_and_the_status_bar_shows_time_and_iterations(qtbot, window):
-    window.open_problem(paths.PROBLEMS / "j1.toml")
-    retype(qtbot, click_field(qtbot, window, "control.intervals"), "60")
+    window.open_problem(paths.PROBLEMS / "bakir_times.toml")
+    retype(qtbot, click_field(qtbot, window, "meta.name"), "my train")
     assert window.isWindowModified() and window.form.status.text() == "✔ valid"
     with qtbot.waitSignal(window.run_finished, timeout=RUN_TIMEOUT) as done:
         press(qtbot, window, Qt.Key.Key_R, CTRL)
         assert window.actions["cancel"].isEnabled() and not window.actions["run"].isEnabled()
     data = done.args[0]
-    assert data["problem"]["control"]["intervals"] == 60 and len(data["control"]["value"]) == 60
+    assert data["problem"]["meta"]["name"] == "my train" and window.run_list.item(0).text().startswith("my train")
     assert window.iteration_label.text() == f"iteration {data['solver']['iterations']}"
     assert window.time_label.text() == f"solve time {data['solver']['wall_time']:.2f} s"
     assert window.actions["run"].isEnabled() and not window.actions["cancel"].isEnabled()

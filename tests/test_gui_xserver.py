@@ -38,7 +38,7 @@ def xserver():
         pytest.skip("Xvfb is not installed (`make system-deps` installs it)")
     read, write = os.pipe()
     process = subprocess.Popen([xvfb, "-displayfd", str(write), "-screen", "0", f"{SCREEN[0]}x{SCREEN[1]}x24",
-                                "-nolisten", "tcp"], pass_fds=(write,), stderr=subprocess.DEVNULL)
+                                "-nolisten", "tcp", "-noreset"], pass_fds=(write,), stderr=subprocess.DEVNULL)
     os.close(write)
     with os.fdopen(read) as pipe:
         number = pipe.readline().strip()
