@@ -115,6 +115,7 @@ class MainWindow(QMainWindow):
         self.run_list = QListWidget()
         self.run_list.setObjectName("runs")
         self.run_list.setMinimumHeight(80)
+        self.run_list.setWordWrap(True)  # a long problem name wraps instead of running off the edge
         buttons = QHBoxLayout()
         buttons.addWidget(self.run_button)
         buttons.addWidget(self.cancel_button)
@@ -522,6 +523,7 @@ class MainWindow(QMainWindow):
         self.runs.append((data, baseline))
         item = QListWidgetItem(f"{data['problem']['meta']['name']} — J = {data['objective']:.8g} ({data['status']})")
         item.setFlags(item.flags() | Qt.ItemFlag.ItemIsUserCheckable)
+        item.setToolTip(item.text())
         item.setCheckState(Qt.CheckState.Unchecked)
         self.run_list.addItem(item)
         self.run_list.setCurrentRow(len(self.runs) - 1)
