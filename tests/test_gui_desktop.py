@@ -12,10 +12,10 @@ import pytest
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
-from PySide6.QtCore import QMimeData, QPoint, QPointF, Qt, QTimer, QUrl  # noqa: E402
+from PySide6.QtCore import QMimeData, QPointF, Qt, QTimer, QUrl  # noqa: E402
 from PySide6.QtGui import QColor, QDragEnterEvent, QDropEvent, QPalette  # noqa: E402
 from PySide6.QtWidgets import (QAbstractButton, QApplication, QCheckBox, QComboBox, QDialogButtonBox,  # noqa: E402
-                               QFileDialog, QLabel, QLineEdit, QMessageBox, QPushButton, QScrollArea)
+                               QFileDialog, QLabel, QLineEdit, QMessageBox, QPushButton)
 
 from gui import settings  # noqa: E402
 from gui.field_docs import model_variables  # noqa: E402
@@ -425,7 +425,7 @@ def plot_overflow(canvas) -> list[str]:
     return out
 
 
-@pytest.mark.parametrize("seed", ["j2_2mf.toml", "bakir_times_amplitudes.toml"])
+@pytest.mark.parametrize("seed", ["j2_2mf.toml", "bakir_times.toml"])
 def test_layout_at_1280x800_nothing_clipped_and_the_plots_follow_the_window(qtbot, window, seed):
     window.open_problem(paths.PROBLEMS / seed)
     data = run_and_wait(qtbot, window)
