@@ -49,26 +49,22 @@ class PlotCanvas(FigureCanvasQTAgg):
         # the canvas redoes the layout at every draw, so that the plot follows the window
         self.figure.set_layout_engine("tight")
         super().draw()
-        for _ in range(3):  # the tight layout works with the previous draw's ticks and labels: settle it
-            if not self._outside():
+        for _ in range(2):  # the layout makes room for labels with the previous draw's title
+            if not self._shrink_wide_titles():
                 break
-            self._shrink_wide_titles()
             super().draw()
 
-    def _outside(self) -> list:
-        """The axes whose ticks, labels or title reach outside the figure."""
-        renderer, box = self.get_renderer(), self.figure.bbox
-        return [ax for ax in self.figure.axes if (lambda t: t.x0 < box.x0 - 1 or t.x1 > box.x1 + 1 or t.y0 < box.y0 - 1
-                                                  or t.y1 > box.y1 + 1)(ax.get_tightbbox(renderer))]
-
-    def _shrink_wide_titles(self):
-        """A title wider than its axes gets a smaller font: the tight layout gives a long title
-        the room it needs and leaves too little for the axes' labels."""
+    def _shrink_wide_titles(self) -> bool:
+        """A title wider than its axes gets a smaller font: the tight layout would give a long
+        title the room it needs and push the axes' labels out of the figure."""
         renderer = self.get_renderer()
-        for ax in self._outside():
+        changed = False
+        for ax in self.figure.axes:
             title = ax.title.get_window_extent(renderer)
-            if title.width > ax.bbox.width:
+            if title.width > ax.bbox.width + 1:
                 ax.title.set_fontsize(max(5.0, ax.title.get_fontsize() * 0.95 * ax.bbox.width / title.width))
+                changed = True
+        return changed
 
 
 class MainWindow(QMainWindow):
