@@ -38,20 +38,21 @@ OPENED_BY_SUFFIX = {".toml": "problem", ".json": "result"}
 
 
 class PlotCanvas(FigureCanvasQTAgg):
-    """A figure that follows the widget's size: its tight layout is redone at every draw."""
+    """A figure that follows the widget's size: laid out again at every resize."""
 
     def __init__(self, height: float = 5.0):
         super().__init__(Figure(figsize=(7.0, height), dpi=100))
         self.setMinimumSize(320, 240)
 
+    def resizeEvent(self, event):
+        super().resizeEvent(event)  # the figure takes the new size...
+        if self.figure.axes:  # ... and its layout follows (tools.plotting laid it out once)
+            self.figure.tight_layout()
+
     def draw(self):
-        # tools.plotting lays a figure out once (fig.tight_layout(), which leaves no engine):
-        # the canvas redoes the layout at every draw, so that the plot follows the window
-        self.figure.set_layout_engine("tight")
         super().draw()
-        for _ in range(2):  # the layout makes room for labels with the previous draw's title
-            if not self._shrink_wide_titles():
-                break
+        if self._shrink_wide_titles():  # laid out again with the smaller titles
+            self.figure.tight_layout()
             super().draw()
 
     def _shrink_wide_titles(self) -> bool:
