@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # Debian packages: a C compiler for the FMUs and the libraries Qt needs without a screen.
-APT_PACKAGES := gcc libc6-dev libegl1 libgl1 libxkbcommon0 libfontconfig1 libglib2.0-0 libdbus-1-3
+APT_PACKAGES := gcc libc6-dev libegl1 libgl1 libxkbcommon0 libfontconfig1 libglib2.0-0 libdbus-1-3 libicu72
 # For looking at what the project produces (make look-tools): PDF pages as PNG, a real X display.
 LOOK_PACKAGES := poppler-utils xvfb
 
