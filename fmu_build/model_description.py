@@ -93,12 +93,17 @@ def _root(version: str, layout: Layout, token: str, date: str) -> ET.Element:
     return ET.Element("fmiModelDescription", attrs)
 
 
+def _needs_completed_step(layout: Layout) -> bool:
+    """State checks run there, and with time events it may ask for Event Mode (fmu_core.c)."""
+    return bool(layout.model.state_checks) or layout.model.r.numel() > 0
+
+
 def fmi2_model_description(layout: Layout, token: str, date: str, sources: list[str]) -> str:
     root = _root("2.0", layout, token, date)
     flags = {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true", "providesDirectionalDerivative": "true"}
     me = ET.SubElement(root, "ModelExchange", {
         "modelIdentifier": layout.identifier, "needsExecutionTool": "false",
-        "completedIntegratorStepNotNeeded": "false" if layout.model.state_checks else "true",
+        "completedIntegratorStepNotNeeded": "false" if _needs_completed_step(layout) else "true",
         "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "true", **flags})
     cs = ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": layout.identifier, "needsExecutionTool": "false",
@@ -141,7 +146,7 @@ def fmi3_model_description(layout: Layout, token: str, date: str) -> str:
              "providesDirectionalDerivatives": "true", "providesAdjointDerivatives": "true"}
     ET.SubElement(root, "ModelExchange", {
         "modelIdentifier": layout.identifier, "canBeInstantiatedOnlyOncePerProcess": "false",
-        "needsCompletedIntegratorStep": "true" if layout.model.state_checks else "false", **flags})
+        "needsCompletedIntegratorStep": "true" if _needs_completed_step(layout) else "false", **flags})
     ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": layout.identifier, "canBeInstantiatedOnlyOncePerProcess": "false", **flags,
         "canHandleVariableCommunicationStepSize": "true", "maxOutputDerivativeOrder": "0",

@@ -260,17 +260,21 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
-    int defined = 0;
+    int defined = 0, rhs_changed = 0;
     double next = 0.0;
     Status s;
     CHECK_TYPE("fmi2NewDiscreteStates", FMU_ME);
     CHECK("fmi2NewDiscreteStates", M_EVENT);
     if (core_null(INST, "fmi2NewDiscreteStates", eventInfo, "eventInfo")) return fmi2Error;
-    s = core_update_discrete(INST, &defined, &next);
+    s = core_update_discrete(INST, &rhs_changed, &defined, &next);
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
-    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
+    /* No state jumps, but the right-hand side does (a pulse fires): importers such as fmusim
+     * restart their multistep integrator only on this flag, and would otherwise carry the
+     * pre-event history across the discontinuity. The states are unchanged, so saying so costs
+     * an importer only the restart. */
+    eventInfo->valuesOfContinuousStatesChanged = rhs_changed ? fmi2True : fmi2False;
     eventInfo->nextEventTimeDefined = defined ? fmi2True : fmi2False;
     eventInfo->nextEventTime = next;
     return (fmi2Status)s;
@@ -285,15 +289,18 @@ fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    int enter = 0;
+    Status s;
     (void)noSetFMUStatePriorToCurrentPoint;
     CHECK_TYPE("fmi2CompletedIntegratorStep", FMU_ME);
     CHECK("fmi2CompletedIntegratorStep", M_CONTINUOUS);
     if (core_null(INST, "fmi2CompletedIntegratorStep", enterEventMode, "enterEventMode") ||
         core_null(INST, "fmi2CompletedIntegratorStep", terminateSimulation, "terminateSimulation"))
         return fmi2Error;
-    *enterEventMode = fmi2False;
+    s = core_completed_step(INST, &enter);
+    *enterEventMode = enter ? fmi2True : fmi2False;
     *terminateSimulation = fmi2False;
-    return (fmi2Status)core_completed_step(INST);
+    return (fmi2Status)s;
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {

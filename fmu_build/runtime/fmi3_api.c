@@ -407,7 +407,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
                                     fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    int defined = 0;
+    int defined = 0, rhs_changed = 0;
     double next = 0.0;
     Status s;
     CHECK_TYPE("fmi3UpdateDiscreteStates", FMU_ME);
@@ -419,11 +419,12 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
         core_null(INST, "fmi3UpdateDiscreteStates", nextEventTimeDefined, "nextEventTimeDefined") ||
         core_null(INST, "fmi3UpdateDiscreteStates", nextEventTime, "nextEventTime"))
         return fmi3Error;
-    s = core_update_discrete(INST, &defined, &next);
+    s = core_update_discrete(INST, &rhs_changed, &defined, &next);
     *discreteStatesNeedUpdate = fmi3False;
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
-    *valuesOfContinuousStatesChanged = fmi3False;
+    /* the right-hand side jumped: see fmi2NewDiscreteStates in fmi2_api.c */
+    *valuesOfContinuousStatesChanged = rhs_changed ? fmi3True : fmi3False;
     *nextEventTimeDefined = defined ? fmi3True : fmi3False;
     *nextEventTime = next;
     return (fmi3Status)s;
@@ -441,15 +442,18 @@ fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
+    int enter = 0;
+    Status s;
     (void)noSetFMUStatePriorToCurrentPoint;
     CHECK_TYPE("fmi3CompletedIntegratorStep", FMU_ME);
     CHECK("fmi3CompletedIntegratorStep", M_CONTINUOUS);
     if (core_null(INST, "fmi3CompletedIntegratorStep", enterEventMode, "enterEventMode") ||
         core_null(INST, "fmi3CompletedIntegratorStep", terminateSimulation, "terminateSimulation"))
         return fmi3Error;
-    *enterEventMode = fmi3False;
+    s = core_completed_step(INST, &enter);
+    *enterEventMode = enter ? fmi3True : fmi3False;
     *terminateSimulation = fmi3False;
-    return (fmi3Status)core_completed_step(INST);
+    return (fmi3Status)s;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {

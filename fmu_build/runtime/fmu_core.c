@@ -241,6 +241,7 @@ void core_reset_values(Instance *inst) {
     inst->mode = M_INSTANTIATED;
     inst->derived_valid = 0;
     inst->parameters_dirty = 1;
+    inst->pending = inst->announce = 0;
     inst->h = 0.0;
     inst->k1_valid = 0;
     inst->n_steps = inst->n_rejected = 0;
@@ -265,7 +266,7 @@ Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
     /* the segments, then the scratch areas */
     n = 1 + nx + (size_t)m->nu + (size_t)m->np + (size_t)m->nq + (size_t)m->nz + nx + 2 * (size_t)m->nr;
     inst->n_data = n;
-    n += n_checks + n_seeds + (size_t)m->np + (size_t)m->nr + (DOPRI_STAGES + 2) * nx;
+    n += n_checks + n_seeds + 2 * ((size_t)m->np + (size_t)m->nr) + (DOPRI_STAGES + 2) * nx;
     inst->data = (double *)calloc(n + 1, sizeof(double));
     max_work(m, &sz_arg, &sz_res, &sz_iw, &sz_w);
     inst->arg = (const double **)calloc((size_t)sz_arg + 1, sizeof(double *));
@@ -289,7 +290,9 @@ Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
     inst->seeds = inst->check_ok + n_checks;
     inst->p_trial = inst->seeds + n_seeds;
     inst->tau_trial = inst->p_trial + m->np;
-    inst->k[0] = inst->tau_trial + m->nr;
+    inst->p_pending = inst->tau_trial + m->nr;
+    inst->r_before = inst->p_pending + m->np;
+    inst->k[0] = inst->r_before + m->nr;
     for (i = 1; i < DOPRI_STAGES; i++) inst->k[i] = inst->k[i - 1] + nx;
     inst->x_stage = inst->k[DOPRI_STAGES - 1] + nx;
     inst->x_new = inst->x_stage + nx;
@@ -385,7 +388,7 @@ static const VariableInfo *lookup(Instance *inst, unsigned vr, const char *funct
 static double read_value(Instance *inst, const VariableInfo *v) {
     switch (v->kind) {
     case VK_TIME: return inst->time;
-    case VK_PARAMETER: return inst->p[v->index];
+    case VK_PARAMETER: return (inst->pending ? inst->p_pending : inst->p)[v->index];
     case VK_CONSTANT: return v->start;
     case VK_CALCULATED: return inst->q[v->index];
     case VK_INPUT: return inst->u[v->index];
@@ -449,7 +452,9 @@ static int refuse_set(Instance *inst, const VariableInfo *v) {
     switch (v->kind) {
     case VK_PARAMETER:
         if (mode & (M_INSTANTIATED | M_INIT)) return 0;
-        if (v->tunable && (mode & (M_EVENT | M_STEP))) return 0;
+        /* In Continuous-Time Mode FMI allows no parameter change, but importers (OMSimulator) make
+         * them: set_values keeps it for the next event instead of refusing the run. */
+        if (v->tunable && (mode & (M_EVENT | M_CONTINUOUS | M_STEP))) return 0;
         if (!v->tunable && (mode & (M_EVENT | M_CONTINUOUS | M_STEP))) {
             core_fail(inst, ST_ERROR, "%s is a fixed parameter: it cannot be changed after initialization", v->name);
             return 1;
@@ -476,34 +481,22 @@ static int refuse_set(Instance *inst, const VariableInfo *v) {
 
 /* The trajectory up to the current time is fixed once it has been computed. A time event
  * before now (a pulse that fired) is part of it, and so is every parameter the state
- * equations use only after such an event (its amplitude): refuse a change that would move a
- * past event, place an event before now, or change such a parameter. A tunable parameter
- * the equations use from the start acts from now on, as FMI defines. At the start time
- * nothing has happened yet, and an event exactly at the current time has not acted yet. */
-static Status refuse_past_change(Instance *inst, const unsigned *vr, size_t n, const double *value,
-                                 const int *ivalue, const char *function) {
+ * equations use only after such an event (its amplitude): refuse parameters `p_new` that would
+ * move a past event, place an event before now, or change such a parameter. A tunable
+ * parameter the equations use from the start acts from now on, as FMI defines. At the start
+ * time nothing has happened yet, and an event exactly at the current time has not acted yet. */
+static Status refuse_past_change(Instance *inst, const double *p_new, const char *function) {
     const ModelInfo *m = inst->m;
     const double t = inst->time;
-    double *p_new = inst->p_trial, *tau_new = inst->tau_trial;
+    double *tau_new = inst->tau_trial;
     const double *in[1] = {p_new};
     double *out[1] = {tau_new};
-    size_t i;
-    int j, changed = 0;
-    if (!(t > inst->start_time) || m->nr == 0) return ST_OK;
-    memcpy(p_new, inst->p, sizeof(double) * (size_t)m->np);
-    for (i = 0; i < n; i++) {
-        const VariableInfo *v = &m->vars[vr[i]];
-        double x = ivalue ? (double)ivalue[i] : value[i];
-        if (v->kind == VK_PARAMETER && x != inst->p[v->index]) {
-            p_new[v->index] = x;
-            changed = 1;
-        }
-    }
-    if (!changed) return ST_OK;
+    int j, k, i;
+    if (!(t > inst->start_time) || m->nr == 0 || memcmp(p_new, inst->p, sizeof(double) * (size_t)m->np) == 0)
+        return ST_OK;
     core_call(inst, &m->events, in, 1, out, 1);
-    for (i = 0; i < n; i++) {
-        const VariableInfo *v = &m->vars[vr[i]];
-        int k;
+    for (i = 0; i < m->nvars; i++) {
+        const VariableInfo *v = &m->vars[i];
         if (v->kind != VK_PARAMETER || p_new[v->index] == inst->p[v->index]) continue;
         for (k = m->event_use_start[v->index]; k < m->event_use_start[v->index + 1]; k++) {
             j = m->event_use[k];
@@ -523,8 +516,11 @@ static Status refuse_past_change(Instance *inst, const unsigned *vr, size_t n, c
 
 static Status set_values(Instance *inst, const unsigned *vr, size_t n, const double *value,
                          const int *ivalue, const char *function) {
+    const ModelInfo *m = inst->m;
+    double *p_new = inst->p_trial;
+    Status status = ST_OK;
     size_t i;
-    int integer = ivalue != NULL;
+    int integer = ivalue != NULL, parameters = 0;
     if (n == 0) return ST_OK;
     if (core_null(inst, function, vr, "vr") || core_null(inst, function, integer ? (const void *)ivalue : (const void *)value, "value"))
         return ST_ERROR;
@@ -535,19 +531,38 @@ static Status set_values(Instance *inst, const unsigned *vr, size_t n, const dou
         if (!isfinite(x)) return core_fail(inst, ST_ERROR, "%s: value %g for %s is not finite", function, x, v->name);
         if (check_bounds(inst, v, x) != ST_OK) return ST_ERROR;
     }
-    if (refuse_past_change(inst, vr, n, value, ivalue, function) != ST_OK) return ST_ERROR;
+    /* the parameters after this call, with any change still waiting for the next event */
+    memcpy(p_new, inst->pending ? inst->p_pending : inst->p, sizeof(double) * (size_t)m->np);
     for (i = 0; i < n; i++) {
-        const VariableInfo *v = &inst->m->vars[vr[i]];
-        double x = integer ? (double)ivalue[i] : value[i];
-        switch (v->kind) {
-        case VK_PARAMETER: inst->p[v->index] = x; inst->parameters_dirty = 1; break;
-        case VK_INPUT: inst->u[v->index] = x; break;
-        default: inst->x[v->index] = x; break;
+        const VariableInfo *v = &m->vars[vr[i]];
+        if (v->kind == VK_PARAMETER) {
+            p_new[v->index] = integer ? (double)ivalue[i] : value[i];
+            parameters = 1;
         }
+    }
+    if (parameters && refuse_past_change(inst, p_new, function) != ST_OK) return ST_ERROR;
+    for (i = 0; i < n; i++) {
+        const VariableInfo *v = &m->vars[vr[i]];
+        double x = integer ? (double)ivalue[i] : value[i];
+        if (v->kind == VK_INPUT) inst->u[v->index] = x;
+        else if (v->kind == VK_STATE) inst->x[v->index] = x;
+    }
+    if (parameters && inst->mode == M_CONTINUOUS) {
+        /* The right-hand side must not change inside an integrator step: the change acts from the
+         * next event, which fmi2CompletedIntegratorStep / fmi3CompletedIntegratorStep request. */
+        memcpy(inst->p_pending, p_new, sizeof(double) * (size_t)m->np);
+        inst->pending = 1;
+        status = core_fail(inst, ST_WARNING, "%s: parameters set in Continuous-Time Mode at t = %.16g (FMI allows "
+                           "it only in Event Mode); the change acts from the next event, which the FMU requests",
+                           function, inst->time);
+    } else if (parameters) {
+        memcpy(inst->p, p_new, sizeof(double) * (size_t)m->np);
+        inst->pending = 0;
+        inst->parameters_dirty = 1;
     }
     inst->derived_valid = 0;
     inst->k1_valid = 0;
-    return ST_OK;
+    return status;
 }
 
 Status core_set_real(Instance *inst, const unsigned *vr, size_t n, const double *value) {
@@ -623,18 +638,44 @@ Status core_get_nominals(Instance *inst, double *nominals, size_t nx) {
     return ST_OK;
 }
 
-Status core_update_discrete(Instance *inst, int *next_event_defined, double *next_event_time) {
-    Status s = core_ensure_parameters(inst);
+/* An event: a change of parameters made in Continuous-Time Mode takes effect, then the
+ * relations follow the time. `rhs_changed` tells whether the right-hand side changed. */
+Status core_update_discrete(Instance *inst, int *rhs_changed, int *next_event_defined, double *next_event_time) {
+    const ModelInfo *m = inst->m;
+    Status s;
     double next;
-    if (s != ST_OK) return s;
+    *rhs_changed = 0;
+    inst->announce = 0;
+    if (inst->pending) {
+        if (refuse_past_change(inst, inst->p_pending, "the event applying parameters set in Continuous-Time Mode")
+            != ST_OK) return ST_ERROR;
+        if (memcmp(inst->p_pending, inst->p, sizeof(double) * (size_t)m->np) != 0) {
+            memcpy(inst->p, inst->p_pending, sizeof(double) * (size_t)m->np);
+            inst->parameters_dirty = 1;
+            *rhs_changed = 1;
+        }
+        inst->pending = 0;
+        core_log(inst, ST_OK, "logEvents", "t = %.16g: parameters set in Continuous-Time Mode now act", inst->time);
+    }
+    memcpy(inst->r_before, inst->r, sizeof(double) * (size_t)m->nr);
+    if ((s = core_ensure_parameters(inst)) != ST_OK) return s;
     core_update_relations(inst);
+    if (memcmp(inst->r_before, inst->r, sizeof(double) * (size_t)m->nr) != 0) *rhs_changed = 1;
     next = core_next_event_after(inst, inst->time);
     *next_event_defined = isfinite(next) ? 1 : 0;
     *next_event_time = isfinite(next) ? next : 0.0;
     return ST_OK;
 }
 
-Status core_completed_step(Instance *inst) {
+/* Event Mode is needed when a time event is due that the importer has not stopped at (after
+ * restoring an FMU state it may not know the next event time; asking once makes it call
+ * fmi2NewDiscreteStates / fmi3UpdateDiscreteStates, which announce it again), or when
+ * parameters set in Continuous-Time Mode wait for an event. */
+Status core_completed_step(Instance *inst, int *enter_event_mode) {
+    int j, due = inst->pending || inst->announce;
+    for (j = 0; j < inst->m->nr && !due; j++)
+        if ((inst->time >= inst->tau[j]) != (inst->r[j] != 0.0)) due = 1;
+    *enter_event_mode = due;
     return core_check_states(inst);
 }
 

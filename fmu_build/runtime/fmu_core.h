@@ -55,8 +55,12 @@ typedef struct Instance {
     double *check_ok;  /* results of the parameter checks, then of the state checks */
     double *seeds;     /* seeds and results of directional and adjoint derivatives */
     double *p_trial, *tau_trial; /* parameters and event times a setter would give */
+    double *p_pending;   /* tunable parameters set in Continuous-Time Mode, for the next event */
+    double *r_before;    /* relation values before an event update */
     int derived_valid;    /* dx and z are up to date */
     int parameters_dirty; /* q, tau and the parameter checks must be recomputed */
+    int pending;          /* p_pending holds a change not applied yet */
+    int announce;         /* ME: request Event Mode at the next completed step (after a state restore) */
 
     /* embedded integrator (Dormand-Prince 5(4)) */
     double h;
@@ -113,8 +117,8 @@ Status core_set_states(Instance *inst, const double *x, size_t nx);
 Status core_get_states(Instance *inst, double *x, size_t nx);
 Status core_get_derivatives(Instance *inst, double *dx, size_t nx);
 Status core_get_nominals(Instance *inst, double *nominals, size_t nx);
-Status core_update_discrete(Instance *inst, int *next_event_defined, double *next_event_time);
-Status core_completed_step(Instance *inst);
+Status core_update_discrete(Instance *inst, int *rhs_changed, int *next_event_defined, double *next_event_time);
+Status core_completed_step(Instance *inst, int *enter_event_mode);
 
 /* Co-Simulation */
 Status core_do_step(Instance *inst, double current_time, double step_size);

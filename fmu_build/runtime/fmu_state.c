@@ -52,6 +52,9 @@ Status core_get_state(Instance *inst, FmuState **state) {
         return core_fail(inst, ST_ERROR, "GetFMUState: the given FMU state does not belong to this model");
     if (!st) st = (FmuState *)malloc(state_size(inst));
     if (!st) return core_fail(inst, ST_ERROR, "GetFMUState: out of memory");
+    if (inst->pending)
+        core_log(inst, ST_WARNING, "logStatusWarning", "GetFMUState: the state holds the parameters in effect; those "
+                 "set in Continuous-Time Mode act only from the next event and are not part of it");
     st->magic = STATE_MAGIC;
     st->version = STATE_VERSION;
     st->model_hash = model_hash(inst->m);
@@ -150,6 +153,10 @@ Status core_set_state(Instance *inst, const FmuState *st) {
     memcpy(inst->data, st->values, inst->n_data * sizeof(double));
     memcpy(inst->k[0], st->values + inst->n_data, (size_t)inst->m->nx * sizeof(double));
     inst->derived_valid = 0;
+    inst->pending = 0;
+    /* An importer that restores a state in Model Exchange may not re-enter Event Mode and so
+     * never learns the next event time: the next completed integrator step asks for an event. */
+    inst->announce = inst->type == FMU_ME;
     return ST_OK;
 }
 
