@@ -120,7 +120,8 @@ def _model_table(layout: Layout, token: str, tolerance: float) -> str:
     for v in layout.variables:
         tunable = 1 if v.variability == "tunable" else 0
         rows.append(f"    {{{_c_string(v.name)}, {_KINDS[v.kind]}, {v.index}, {int(v.integer)}, {tunable}, "
-                    f"{_c_double(v.start, '0.0')}, {_c_double(v.min, '-HUGE_VAL')}, {_c_double(v.max, 'HUGE_VAL')}}}")
+                    f"{_c_double(v.start, '0.0')}, {_c_double(v.min, '-HUGE_VAL')}, {_c_double(v.max, 'HUGE_VAL')}, "
+                    f"{_c_double(v.nominal, '1.0')}}}")
     checks = m.parameter_checks + m.state_checks
     events = parameter_events(m)
     starts = [0]

@@ -26,7 +26,7 @@ _PYMOCA_OPTIONS = {
     "unroll_loops": True,
     "cache": False,
 }
-VENDOR_ANNOTATION = "__MuscleFatigue"
+VENDOR_ANNOTATION = "__FatigueOpt"  # named after the tool, as Modelica asks of vendor annotations
 _ASSERT_PREFIX = "_assert"
 
 
@@ -52,6 +52,9 @@ class Variable:
     # number where those parameters are structural
     min_expr: ca.SX | None = None
     max_expr: ca.SX | None = None
+    quantity: str | None = None
+    display_unit: str | None = None
+    nominal: float | None = None
 
 
 @dataclass
@@ -349,7 +352,9 @@ class _ScalarBuilder:
                 unit=getattr(var, "unit", None) or None,
                 min=_numeric_element(var.min, i, n), max=_numeric_element(var.max, i, n),
                 start=None, start_expr=None, fixed=bool(var.fixed) if not isinstance(var.fixed, ca.MX) else True,
-                output=name in self.outputs, tunable=name in self.tunable, sym=e, der_sym=d))
+                output=name in self.outputs, tunable=name in self.tunable, sym=e, der_sym=d,
+                quantity=_text_attribute(declared, "quantity"), display_unit=_text_attribute(declared, "displayUnit"),
+                nominal=_nominal(var.nominal, i, n) if _declares(declared, "nominal") else None))
         self.variables.extend(scalars)
         self._pymoca_vars.append((var, scalars))
 
@@ -417,6 +422,23 @@ def _substitute_bindings(variables: list[Variable]):
         new = ca.substitute([v.start_expr for v in holders], syms, [v.start_expr for v in bound])
         for v, e in zip(holders, new):
             v.start_expr = e
+
+
+def _text_attribute(symbol, name: str) -> str | None:
+    """A string attribute (quantity, displayUnit) of the flattened declaration, or None."""
+    value = getattr(getattr(symbol, name, None), "value", None) if symbol is not None else None
+    return value if isinstance(value, str) and value else None
+
+
+def _declares(symbol, name: str) -> bool:
+    return symbol is not None and getattr(getattr(symbol, name, None), "value", None) is not None
+
+
+def _nominal(value, i: int, n: int) -> float | None:
+    if isinstance(value, ca.MX) and not value.is_constant():
+        return None  # a nominal written as an expression of parameters is not carried into the FMU
+    x = _numeric_element(value, i, n) if value is not None else None
+    return x if x is not None and np.isfinite(x) and x != 0.0 else None
 
 
 def _declared_array(symbol) -> bool:

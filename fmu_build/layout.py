@@ -29,6 +29,9 @@ class FmiVariable:
     unit: str | None = None
     min: float | None = None
     max: float | None = None
+    quantity: str | None = None
+    display_unit: str | None = None
+    nominal: float | None = None
     derivative_of: int | None = None  # value reference of the state
     dependencies: list[int] = field(default_factory=list)  # value references (outputs, derivatives)
 
@@ -72,7 +75,7 @@ def make_layout(model: ExplicitModel, identifier: str) -> Layout:
     for i, p in enumerate(model.parameters):
         add(name=p.name, kind="parameter", index=i, integer=p.integer, causality="parameter",
             variability="tunable" if p.tunable else "fixed", initial="exact", start=p.start,
-            description=p.description, unit=p.unit, min=p.min, max=p.max)
+            description=p.description, unit=p.unit, min=p.min, max=p.max, **_attributes(p))
     for i, p in enumerate(model.constants):
         add(name=p.name, kind="constant", index=i, integer=p.integer, causality="local", variability="constant",
             initial="exact", start=p.start, description=p.description,
@@ -92,7 +95,7 @@ def make_layout(model: ExplicitModel, identifier: str) -> Layout:
         v = add(name=x.name, kind="state", index=i, integer=False, causality="output" if x.output else "local",
                 variability="continuous", initial="exact" if exact else "calculated",
                 start=(x.start or 0.0) if exact else None, description=x.description, unit=x.unit,
-                min=x.min, max=x.max)
+                min=x.min, max=x.max, **_attributes(x))
         state_vrs.append(v.vr)
     for i, x in enumerate(model.states):
         add(name=f"der({x.name})", kind="derivative", index=i, integer=False, causality="local",
@@ -102,9 +105,13 @@ def make_layout(model: ExplicitModel, identifier: str) -> Layout:
     for i, z in enumerate(model.algebraics):
         add(name=z.name, kind="algebraic", index=i, integer=False, causality="output" if z.output else "local",
             variability="continuous", initial="calculated", start=None, description=z.description, unit=z.unit,
-            min=z.min, max=z.max)
+            min=z.min, max=z.max, **_attributes(z))
     _add_dependencies(model, variables)
     return Layout(model, identifier, variables)
+
+
+def _attributes(v) -> dict:
+    return {"quantity": v.quantity, "display_unit": v.display_unit, "nominal": v.nominal}
 
 
 def _add_dependencies(model: ExplicitModel, variables: list[FmiVariable]):

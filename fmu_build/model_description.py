@@ -4,6 +4,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 
 from . import __version__
+from .errors import ModelError
 from .layout import FmiVariable, Layout
 from .units import BASE, parse_unit
 
@@ -20,11 +21,16 @@ def _number(value: float, integer: bool = False) -> str:
     return str(int(value)) if integer else repr(float(value))
 
 
+DEFAULT_TOLERANCE = 1e-8
+
+
 def _experiment(layout: Layout) -> dict[str, str]:
     exp = layout.model.flat.experiment
+    if not exp:  # a model that does not run alone (it has inputs): no times to propose
+        return {"tolerance": repr(DEFAULT_TOLERANCE)}
     start = float(exp.get("StartTime", 0.0))
     stop = float(exp.get("StopTime", 1.0))
-    tolerance = float(exp.get("Tolerance", 1e-8))
+    tolerance = float(exp.get("Tolerance", DEFAULT_TOLERANCE))
     step = float(exp.get("Interval", (stop - start) / 500.0))
     return {"startTime": repr(start), "stopTime": repr(stop), "tolerance": repr(tolerance), "stepSize": repr(step)}
 
@@ -46,6 +52,14 @@ def _units(layout: Layout, parent: ET.Element):
         if unit.factor != 1.0:
             base["factor"] = repr(unit.factor)
         ET.SubElement(element, "BaseUnit", base)
+        for display in sorted({v.display_unit for v in layout.variables
+                               if v.unit == name and v.display_unit and v.display_unit != name}):
+            shown = parse_unit(display, f" (displayUnit of a variable in {name})")
+            if shown.exponents != unit.exponents:
+                raise ModelError(f"displayUnit '{display}' is not a unit of the same quantity as '{name}'"
+                                 f"{where}", layout.model.flat.file)
+            # FMI: value in the display unit = factor * value in the unit
+            ET.SubElement(element, "DisplayUnit", name=display, factor=repr(unit.factor / shown.factor))
 
 
 def _log_categories(parent: ET.Element):
@@ -67,12 +81,18 @@ def _common_attributes(v: FmiVariable) -> dict[str, str]:
 
 def _type_attributes(v: FmiVariable, derivative_ref: str | None) -> dict[str, str]:
     attrs: dict[str, str] = {}
+    if v.quantity and not v.integer:
+        attrs["quantity"] = v.quantity
     if v.unit and not v.integer:
         attrs["unit"] = v.unit
+        if v.display_unit and v.display_unit != v.unit:
+            attrs["displayUnit"] = v.display_unit
     if v.min is not None:
         attrs["min"] = _number(v.min, v.integer)
     if v.max is not None:
         attrs["max"] = _number(v.max, v.integer)
+    if v.nominal is not None and not v.integer:
+        attrs["nominal"] = _number(v.nominal)
     if v.start is not None:
         attrs["start"] = _number(v.start, v.integer)
     if derivative_ref is not None:

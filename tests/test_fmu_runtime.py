@@ -47,7 +47,9 @@ def test_model_exchange_announces_every_pulse_as_the_next_event_time(fmu):
         h.fmu.setTime(info.nextEventTime)
         h.fmu.enterEventMode()
     h.free()
-    assert announced == ref.BAKIR_TRAIN[1:]
+    # the unused pulse slots lie beyond the stop time (not 32 events at the last pulse)
+    assert [t for t in announced if t <= 0.4] == ref.BAKIR_TRAIN[1:]
+    assert all(t > 0.4 for t in announced[8:])
 
 
 @pytest.mark.parametrize("version", [2, 3])

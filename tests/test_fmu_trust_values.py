@@ -227,7 +227,7 @@ def test_derivative_units_are_written_simply(fmu, version):
     assert units["der(tau1)"] == "1"
     assert units["der(e)"] == "1/s2"
     assert units["der(A)"] == "N/s2"
-    assert units["der(a)"] == "%"
+    assert units["der(a)"] == "1"  # a in s (percent times seconds)
 
 
 @pytest.fixture(scope="module")

@@ -634,7 +634,7 @@ Status core_get_nominals(Instance *inst, double *nominals, size_t nx) {
     size_t i;
     if (check_nx(inst, "GetNominalsOfContinuousStates", nx) != ST_OK) return ST_ERROR;
     if (nx && core_null(inst, "GetNominalsOfContinuousStates", nominals, "nominals")) return ST_ERROR;
-    for (i = 0; i < nx; i++) nominals[i] = 1.0;
+    for (i = 0; i < nx; i++) nominals[i] = inst->m->vars[inst->m->x_vr[i]].nominal;
     return ST_OK;
 }
 

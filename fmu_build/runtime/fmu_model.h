@@ -50,6 +50,7 @@ typedef struct {
     int tunable;     /* parameters: may change after initialization */
     double start;    /* default of parameters, inputs, constants and exact states */
     double min, max; /* -HUGE_VAL / HUGE_VAL when unbounded */
+    double nominal;  /* 1 where the model gives none */
 } VariableInfo;
 
 typedef struct {

@@ -1,28 +1,29 @@
 within MuscleFatigue;
 model DingForceFatigue "Ding et al. (2003) force-fatigue model of a muscle driven by a train of electrical pulses"
-  parameter Integer nMax = 40 "Capacity of the pulse arrays (structural: fixed when the FMU is built)";
+  parameter Integer nMax = 40 "Capacity of the pulse arrays (structural: fixed when the FMU is built)" annotation(Evaluate=true);
   parameter Integer n(min=1, max=nMax) = 8 "Number of pulses in use: the first n entries of t_pulse and eta";
-  parameter Real t_pulse[nMax](each unit="s", each min=0) = cat(1, {0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.35, 0.38}, fill(0.38, nMax - 8)) "Pulse times t_i; the first n must not decrease";
+  parameter Real t_pulse[nMax](each quantity="Time", each unit="s", each displayUnit="ms", each min=0) = cat(1, {0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.35, 0.38}, fill(1e3, nMax - 8)) "Pulse times t_i; the first n must not decrease (unused entries lie beyond any experiment)";
   parameter Real eta[nMax](each unit="1", each min=0, each max=1) = fill(1, nMax) "Pulse amplitudes eta_i";
-  parameter Real tau_c(unit="s", min=0) = 0.020 "Time constant of the Ca2+ transient and of the tetanic enhancement";
+  parameter Real tau_c(quantity="Time", unit="s", displayUnit="ms", min=0) = 0.020 "Time constant of the Ca2+ transient and of the tetanic enhancement";
   parameter Real R0(unit="1", min=0) = 1.143 "Enhancement of CN by a closely following pulse";
   parameter Real A_rest(unit="N/s", min=0) = 3009 "Scaling factor A of the force at rest";
   parameter Real Km_rest(unit="1", min=0) = 0.103 "Sensitivity Km of strongly bound cross-bridges to CN at rest";
-  parameter Real tau1_rest(unit="s", min=0) = 0.050957 "Force decline time constant tau1 at rest, without strongly bound cross-bridges";
-  parameter Real tau2(unit="s", min=0) = 0.1244 "Force decline time constant with strongly bound cross-bridges";
-  parameter Real tau_fat(unit="s", min=0) = 127 "Recovery time constant of the fatigue states A, Km, tau1";
+  parameter Real tau1_rest(quantity="Time", unit="s", displayUnit="ms", min=0) = 0.050957 "Force decline time constant tau1 at rest, without strongly bound cross-bridges";
+  parameter Real tau2(quantity="Time", unit="s", displayUnit="ms", min=0) = 0.1244 "Force decline time constant with strongly bound cross-bridges";
+  parameter Real tau_fat(quantity="Time", unit="s", min=0) = 127 "Recovery time constant of the fatigue states A, Km, tau1";
   parameter Real alpha_A(unit="1/s2") = -0.4 "Coefficient of the force in the fatigue of A";
   parameter Real alpha_Km(unit="1/(N.s)") = 1.9e-5 "Coefficient of the force in the fatigue of Km";
   parameter Real alpha_tau1(unit="1/N") = 2.1e-5 "Coefficient of the force in the fatigue of tau1";
+  output Real Es(unit="1/s") "Stimulation signal driving CN";
+  output Real CN(unit="1", start=0, fixed=true) "Normalized concentration of the Ca2+-troponin complex";
+  output Real F(quantity="Force", unit="N", start=0, fixed=true, nominal=100) "Force";
+  output Real A(unit="N/s", start=A_rest, fixed=true, nominal=3000) "Scaling factor of the force (fatigue state)";
+  output Real Km(unit="1", start=Km_rest, fixed=true, nominal=0.1) "Sensitivity of strongly bound cross-bridges to CN (fatigue state)";
+  output Real tau1(quantity="Time", unit="s", displayUnit="ms", start=tau1_rest, fixed=true, nominal=0.05) "Force decline time constant without strongly bound cross-bridges (fatigue state)";
+protected
   Real Rk[nMax](each unit="1") "Tetanic enhancement R_i of each pulse";
   Real Epulse[nMax](each unit="1") "Decaying contribution eta_i*R_i*exp(-(t - t_i)/tau_c) of each pulse";
-  output Real Es(unit="1/s") "Stimulation signal driving CN";
   Real beta(unit="1") "Hill factor CN/(Km + CN)";
-  output Real CN(unit="1", start=0, fixed=true) "Normalized concentration of the Ca2+-troponin complex";
-  output Real F(unit="N", start=0, fixed=true) "Force";
-  output Real A(unit="N/s", start=A_rest, fixed=true) "Scaling factor of the force (fatigue state)";
-  output Real Km(unit="1", start=Km_rest, fixed=true) "Sensitivity of strongly bound cross-bridges to CN (fatigue state)";
-  output Real tau1(unit="s", start=tau1_rest, fixed=true) "Force decline time constant without strongly bound cross-bridges (fatigue state)";
 equation
   for i in 1:nMax - 1 loop
     assert(i >= n or t_pulse[i + 1] >= t_pulse[i], "pulse times t_pulse[1..n] must not decrease");
@@ -42,8 +43,8 @@ equation
   der(Km) = -(Km - Km_rest)/tau_fat + alpha_Km*F;
   der(tau1) = -(tau1 - tau1_rest)/tau_fat + alpha_tau1*F;
   annotation(
-    __MuscleFatigue(tunable={"n", "t_pulse", "eta"}),
-    experiment(StartTime=0, StopTime=0.4, Tolerance=1e-10),
+    __FatigueOpt(tunable={"n", "t_pulse", "eta"}),
+    experiment(StartTime=0, StopTime=0.4, Tolerance=1e-10, Interval=0.001),
     Documentation(info="<html>
 <p>J. Ding, A. S. Wexler, S. A. Binder-Macleod, <i>Mathematical models for fatigue
 minimization during functional electrical stimulation</i>, J. Electromyogr. Kinesiol. 13

@@ -14,6 +14,8 @@ J. Electromyogr. Kinesiol. 13 (2003) 575-588), as used by Bakir, Bonnard, Bourdi
 Rouot, <i>Direct and indirect methods to optimize the muscular force response to a pulse
 train of electrical stimulation</i> (hal-02053566, 2020).</li>
 </ul>
-<p>Units are SI; motor-unit counts are in percent of the pool.</p>
-</html>"));
+<p>Units are SI; motor-unit counts are in percent of the pool (unit \"1\", since percent is
+not a Modelica unit; the descriptions say percent).</p>
+</html>"),
+    version="1.1.0", versionDate="2026-12-14");
 end MuscleFatigue;
