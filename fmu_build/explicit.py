@@ -9,7 +9,8 @@ discontinuity (a comparison involving states, floor of time, ...) is refused wit
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -30,6 +31,7 @@ class Check:
     assertion: Assertion
     element: str  # the indicator variable (for arrays, with its index)
     expr: ca.SX
+    values: list[ca.SX] = field(default_factory=list)  # of the message's String(...) parts
 
 
 @dataclass
@@ -81,29 +83,34 @@ def make_explicit(flat: FlatModel) -> ExplicitModel:
     dx = _col(solution[: len(states)])
     z_all = solution[len(states):]
 
-    indicator = {v.name: z for v, z in zip(algebraic, z_all) if _indicator_of(flat, v.name) is not None}
-    exposed = [v for v in algebraic if v.name not in indicator]
-    z = _col([zz for v, zz in zip(algebraic, z_all) if v.name not in indicator])
-    checks = [(_indicator_of(flat, name), name, expr) for name, expr in indicator.items()]
+    solved = {v.name: zz for v, zz in zip(algebraic, z_all)}
+    hidden = {v.name for v in algebraic if _indicator_of(flat, v.name) is not None or _is_message_value(flat, v.name)}
+    exposed = [v for v in algebraic if v.name not in hidden]
+    z = _col([solved[v.name] for v in exposed])
+    checks = [(_indicator_of(flat, v.name), v.name) for v in algebraic if _indicator_of(flat, v.name) is not None]
+    check_parts = [[solved[name]] + [solved[_value_element(name, a.indicator, value)] for value in a.values]
+                   for a, name in checks]
 
     # One pass lifts every time relation, so the same comparison gets one relation variable.
     n_dx, n_z = dx.numel(), z.numel()
-    lifted, r, tau = _lift_time_relations(flat, t, ca.vertcat(x, u), p,
-                                          ca.vertcat(dx, z, _col([c[2] for c in checks])))
+    flat_parts = [e for ps in check_parts for e in ps]
+    lifted, r, tau = _lift_time_relations(flat, t, ca.vertcat(x, u), p, ca.vertcat(dx, z, _col(flat_parts)))
     dx, z = lifted[:n_dx, :], lifted[n_dx:n_dx + n_z, :]
-    check_exprs = [lifted[n_dx + n_z + k] for k in range(len(checks))]
+    at = n_dx + n_z
 
     varying = ca.vertcat(t, x, u, r)
     parameter_checks, state_checks = [], []
-    for (assertion, name, _), expr in zip(checks, check_exprs):
-        target = state_checks if ca.depends_on(expr, varying) else parameter_checks
-        target.append(Check(assertion, name, expr))
+    for (assertion, name), ps in zip(checks, check_parts):
+        exprs = [lifted[at + k] for k in range(len(ps))]
+        at += len(ps)
+        target = state_checks if ca.depends_on(ca.vertcat(*exprs), varying) else parameter_checks
+        target.append(Check(assertion, name, exprs[0], exprs[1:]))
 
     x0 = _col([v.start_expr if v.start_expr is not None else (v.start or 0.0) for v in states])
     x0_exact = [v.start_expr is None for v in states]
     calc = _col([v.start_expr for v in bound])
 
-    used = ca.vertcat(dx, z, x0, calc, tau, *[c.expr for c in parameter_checks + state_checks])
+    used = ca.vertcat(dx, z, x0, calc, tau, *[e for c in parameter_checks + state_checks for e in [c.expr, *c.values]])
     constants = [v for v in free if not ca.depends_on(used, v.sym)]
     parameters = [v for v in free if v not in constants]
     _structural_bounds(variables, constants)
@@ -135,6 +142,16 @@ def _col(items) -> ca.SX:
 def _indicator_of(flat: FlatModel, name: str) -> Assertion | None:
     base = name.split("[")[0].split(".")[-1]
     return flat.assertions.get(base)
+
+
+def _is_message_value(flat: FlatModel, name: str) -> bool:
+    base = name.split("[")[0].split(".")[-1]
+    return any(base in a.values for a in flat.assertions.values())
+
+
+def _value_element(element: str, indicator: str, value: str) -> str:
+    """The element of a message value that belongs to an indicator element: a._assert1[3] -> a._assert1_v1[3]."""
+    return re.sub(rf"\b{re.escape(indicator)}(?=\[|$)", value, element, count=1)
 
 
 def _check_balanced(flat: FlatModel, residuals: ca.SX, unknowns: list, names: list[str]):

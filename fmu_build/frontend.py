@@ -57,12 +57,19 @@ class Variable:
     nominal: float | None = None
 
 
+MESSAGE_VALUE = "\x1f"  # where a String(expression) of an assert message goes (see Assertion.values)
+
+
 @dataclass
 class Assertion:
     indicator: str  # name of the indicator variable (1 when the condition holds)
-    message: str
+    message: str  # the literal text; MESSAGE_VALUE marks each value
     file: str
     line: int | None
+    # the variables that hold each String(expression) of the message (indexed like the
+    # indicator inside a for-loop), and whether each is an Integer
+    values: list[str] = field(default_factory=list)
+    integer: list[bool] = field(default_factory=list)
 
 
 @dataclass
@@ -194,15 +201,32 @@ def _rewrite_asserts(tree, files: dict[str, str]) -> dict[str, Assertion]:
         seen_in_file[path] = k + 1
         return lines[k] if k < len(lines) else None
 
-    def new_assertion(eq, path: str) -> str:
+    def new_assertion(eq, path: str, cls, loop: str | None, dimensions, position) -> tuple[str, list]:
+        """The assertion of `eq`, and the equations that compute its message's values."""
         line = source_line(path)
         args = getattr(eq, "arguments", [])
-        message = getattr(args[1], "value", None) if len(args) >= 2 else None
-        if not isinstance(message, str):
-            raise ModelError("assert needs a condition and a string literal message", path, line)
+        parts = _message_parts(args[1]) if len(args) >= 2 else None
+        if parts is None:
+            raise ModelError("assert needs a condition and a message: a string, or strings and "
+                             "String(expression) joined by +", path, line)
         name = f"{_ASSERT_PREFIX}{len(assertions) + 1}"
-        assertions[name] = Assertion(name, message, path, line)
-        return name
+        assertion = Assertion(name, "", path, line)
+        equations, text = [], []
+        for part in parts:
+            if isinstance(part, str):
+                text.append(part.replace(MESSAGE_VALUE, " "))
+                continue
+            value = f"{name}_v{len(assertion.values) + 1}"
+            cls.symbols[value] = _real_symbol(value, dimensions, cls)
+            left = ast.ComponentRef(name=value, indices=[[copy.deepcopy(position)]]) if position is not None else \
+                ast.ComponentRef(name=value)
+            equations.append(ast.Equation(left=left, right=part))
+            assertion.values.append(value)
+            assertion.integer.append(_integer_expression(part, loop, cls))
+            text.append(MESSAGE_VALUE)
+        assertion.message = "".join(text)
+        assertions[name] = assertion
+        return name, equations
 
     def indicator(cond):
         return ast.IfExpression(conditions=[cond],
@@ -213,10 +237,12 @@ def _rewrite_asserts(tree, files: dict[str, str]) -> dict[str, Assertion]:
         new_equations = []
         for eq in cls.equations:
             if _is_assert(eq):
-                name = new_assertion(eq, path)
-                cls.symbols[name] = _real_symbol(name, [[ast.Primary(value=None)]], cls)
+                scalar = [[ast.Primary(value=None)]]
+                name, values = new_assertion(eq, path, cls, None, scalar, None)
+                cls.symbols[name] = _real_symbol(name, scalar, cls)
                 new_equations.append(ast.Equation(left=ast.ComponentRef(name=name),
                                                   right=indicator(eq.arguments[0])))
+                new_equations.extend(values)
                 continue
             if isinstance(eq, ast.ForEquation) and any(_is_assert(e) for e in eq.equations):
                 if len(eq.indices) != 1 or not isinstance(eq.indices[0].expression, ast.Slice):
@@ -229,15 +255,20 @@ def _rewrite_asserts(tree, files: dict[str, str]) -> dict[str, Assertion]:
                 position = ast.Expression(operator="+", operands=[
                     ast.Expression(operator="-", operands=[ast.ComponentRef(name=index.name), start]),
                     ast.Primary(value=1)])
-                body = []
+                body, loops = [], []
                 for inner in eq.equations:
                     if _is_assert(inner):
-                        name = new_assertion(inner, path)
+                        name, values = new_assertion(inner, path, cls, index.name, [[size]], position)
                         cls.symbols[name] = _real_symbol(name, [[size]], cls)
                         inner = ast.Equation(left=ast.ComponentRef(name=name, indices=[[position]]),
                                              right=indicator(inner.arguments[0]))
+                        # one loop per value: pymoca maps a loop of several equations into one matrix
+                        loops += [ast.ForEquation(indices=copy.deepcopy(eq.indices), equations=[v]) for v in values]
                     body.append(inner)
                 eq.equations = body
+                new_equations.append(eq)
+                new_equations.extend(loops)
+                continue
             new_equations.append(eq)
         cls.equations = new_equations
         for name, child in cls.classes.items():
@@ -248,6 +279,36 @@ def _rewrite_asserts(tree, files: dict[str, str]) -> dict[str, Assertion]:
     return assertions
 
 
+def _message_parts(node) -> list | None:
+    """An assert message as its literal strings and the expressions of its String(...) calls."""
+    from pymoca import ast
+
+    if isinstance(node, ast.Primary) and isinstance(node.value, str):
+        return [node.value]
+    if isinstance(node, ast.Expression) and str(node.operator) == "String" and len(node.operands) == 1:
+        return [node.operands[0]]
+    if isinstance(node, ast.Expression) and node.operator == "+" and len(node.operands) == 2:
+        left, right = _message_parts(node.operands[0]), _message_parts(node.operands[1])
+        if left is not None and right is not None and (isinstance(left[0], str) or isinstance(right[0], str)
+                                                       or len(left) + len(right) > 2):
+            return left + right
+    return None
+
+
+def _integer_expression(node, loop: str | None, cls) -> bool:
+    """Integer literals, loop indices, Integer variables and their sums, differences and products."""
+    from pymoca import ast
+
+    if isinstance(node, ast.Primary):
+        return isinstance(node.value, int) and not isinstance(node.value, bool)
+    if isinstance(node, ast.ComponentRef):
+        symbol = cls.symbols.get(node.name)
+        return node.name == loop or (symbol is not None and str(symbol.type) == "Integer")
+    if isinstance(node, ast.Expression) and node.operator in ("+", "-", "*"):
+        return all(_integer_expression(o, loop, cls) for o in node.operands)
+    return False
+
+
 def _is_assert(eq) -> bool:
     return type(eq).__name__ == "Function" and getattr(eq, "name", None) == "assert"
 
@@ -256,7 +317,7 @@ def _real_symbol(name: str, dimensions, parent):
     from pymoca import ast
 
     return ast.Symbol(name=name, type=ast.ComponentRef(name="Real"), dimensions=dimensions,
-                      comment="assertion indicator", parent=parent)
+                      comment="assertion indicator or message value", parent=parent)
 
 
 # ----------------------------------------------------------------------------------------

@@ -84,3 +84,25 @@ def test_a_time_event_model_of_ones_own_compiles_and_runs(tmp_path):
     built = build_package(root, tmp_path / "out")
     result = simulate_fmu(str(built[0].path), stop_time=1.0, output_interval=0.1)
     assert result["x"][-1] == pytest.approx(0.3 - 0.7, abs=1e-9)
+
+
+def test_an_assert_message_is_strings_and_string_calls_joined_by_plus(tmp_path):
+    error = build_error(tmp_path, '  parameter Real k = 1 "k";\n  Real x(start=0, fixed=true) "x";\nequation\n'
+                                  '  assert(k > 0, "k = " + k);\n  der(x) = k;')
+    assert "String(expression)" in error.message and error.file.endswith("M.mo") and error.line == 6
+
+
+def test_assert_message_values_are_computed_in_the_fmu(tmp_path):
+    from fmi_harness import FMICallException, Harness
+
+    body = ('  parameter Real k = 1 "k";\n  parameter Integer m = 2 "m";\n  Real x(start=0, fixed=true) "x";\n'
+            'equation\n  assert(k > 0, "k = " + String(k) + " must be positive (m = " + String(m + 1) + ")");\n'
+            '  der(x) = k*m;')
+    built = build_package(package(tmp_path, body), tmp_path / "out")
+    h = Harness(next(b.path for b in built if b.version == 2), "CS")
+    h.setup_and_init(stop=1.0)
+    h.set_values(["k"], [-0.25])
+    with pytest.raises(FMICallException):
+        h.fmu.exitInitializationMode()
+    assert "k = -0.25 must be positive (m = 3)" in h.last_error()
+    h.free()

@@ -115,6 +115,8 @@ def test_unsorted_pulse_times_are_refused_with_the_models_assert(ding):
     message = expect_error(ding, ding.fmu.exitInitializationMode, "pulse times t_pulse[1..n] must not decrease",
                            "DingForceFatigue.mo:")
     assert "element [2]" in message
+    # the assert's message names the index and the values (String(...) parts of the Modelica message)
+    assert "t_pulse[3] = 0.04 s is before t_pulse[2] = 0.05 s" in message
 
 
 def test_pulses_beyond_the_number_in_use_are_not_checked(ding):

@@ -128,6 +128,31 @@ static Status check_bounds(Instance *inst, const VariableInfo *v, double value) 
     return ST_OK;
 }
 
+/* The message of failed check `k` (global index) with its values, as the assert writes it. */
+static const char *check_message(const Instance *inst, int k, char *buffer, size_t size) {
+    const ModelInfo *m = inst->m;
+    const char *c = m->check_messages[k];
+    int first = k == 0 || k == m->n_parameter_checks;
+    int begin = first ? 0 : m->check_value_end[k - 1], v = begin;
+    int global = k < m->n_parameter_checks || m->n_parameter_checks == 0 ? 0 : m->check_value_end[m->n_parameter_checks - 1];
+    size_t used = 0;
+    for (; *c && used + 1 < size; c++) {
+        int written;
+        if (*c != '\x1f') {
+            buffer[used++] = *c;
+            continue;
+        }
+        if (v >= m->check_value_end[k]) break;
+        written = m->check_value_integer[global + v] ? snprintf(buffer + used, size - used, "%.0f", inst->check_values[v])
+                                                     : snprintf(buffer + used, size - used, "%.16g", inst->check_values[v]);
+        v++;
+        if (written < 0) break;
+        used += (size_t)written < size - used ? (size_t)written : size - used - 1;
+    }
+    buffer[used] = '\0';
+    return buffer;
+}
+
 /* Recompute what depends on parameters only: calculated parameters, event times, checks. */
 static Status refresh_parameters(Instance *inst) {
     const ModelInfo *m = inst->m;
@@ -151,11 +176,13 @@ static Status refresh_parameters(Instance *inst) {
         if (check_bounds(inst, v, inst->q[v->index]) != ST_OK) return ST_ERROR;
     }
     if (nc > 0) {
-        out[0] = ok;
-        core_call(inst, &m->parameter_checks, in, 1, out, 1);
+        double *outs[2] = {ok, inst->check_values};
+        char message[512];
+        core_call(inst, &m->parameter_checks, in, 1, outs, 2);
         for (i = 0; i < nc; i++)
             if (ok[i] == 0.0)
-                return core_fail(inst, ST_ERROR, "assertion failed: %s (%s)", m->check_messages[i], m->check_names[i]);
+                return core_fail(inst, ST_ERROR, "assertion failed: %s (%s)", check_message(inst, i, message, sizeof message),
+                                 m->check_names[i]);
     }
     inst->parameters_dirty = 0;
     inst->derived_valid = 0;
@@ -167,14 +194,16 @@ Status core_check_states(Instance *inst) {
     const ModelInfo *m = inst->m;
     const double *in[5] = {&inst->time, inst->x, inst->u, inst->p, inst->r};
     double *ok = inst->check_ok + m->n_parameter_checks;
-    double *out[1] = {ok};
+    double *out[2] = {ok, inst->check_values};
+    char message[512];
     int i;
     if (m->n_state_checks == 0) return ST_OK;
-    core_call(inst, &m->state_checks, in, 5, out, 1);
+    core_call(inst, &m->state_checks, in, 5, out, 2);
     for (i = 0; i < m->n_state_checks; i++)
         if (ok[i] == 0.0)
             return core_fail(inst, ST_ERROR, "assertion failed at t = %.16g: %s (%s)", inst->time,
-                             m->check_messages[m->n_parameter_checks + i], m->check_names[m->n_parameter_checks + i]);
+                             check_message(inst, m->n_parameter_checks + i, message, sizeof message),
+                             m->check_names[m->n_parameter_checks + i]);
     return ST_OK;
 }
 
@@ -266,7 +295,8 @@ Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
     /* the segments, then the scratch areas */
     n = 1 + nx + (size_t)m->nu + (size_t)m->np + (size_t)m->nq + (size_t)m->nz + nx + 2 * (size_t)m->nr;
     inst->n_data = n;
-    n += n_checks + n_seeds + 2 * ((size_t)m->np + (size_t)m->nr) + (DOPRI_STAGES + 2) * nx;
+    n += n_checks + (size_t)m->max_check_values + n_seeds + 2 * ((size_t)m->np + (size_t)m->nr) +
+         (DOPRI_STAGES + 2) * nx;
     inst->data = (double *)calloc(n + 1, sizeof(double));
     max_work(m, &sz_arg, &sz_res, &sz_iw, &sz_w);
     inst->arg = (const double **)calloc((size_t)sz_arg + 1, sizeof(double *));
@@ -287,7 +317,8 @@ Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
     inst->r = inst->dx + nx;
     inst->tau = inst->r + m->nr;
     inst->check_ok = inst->tau + m->nr;
-    inst->seeds = inst->check_ok + n_checks;
+    inst->check_values = inst->check_ok + n_checks;
+    inst->seeds = inst->check_values + m->max_check_values;
     inst->p_trial = inst->seeds + n_seeds;
     inst->tau_trial = inst->p_trial + m->np;
     inst->p_pending = inst->tau_trial + m->nr;

@@ -53,6 +53,7 @@ typedef struct Instance {
     double *x, *u, *p, *q, *z, *dx, *r, *tau;
     size_t n_data;
     double *check_ok;  /* results of the parameter checks, then of the state checks */
+    double *check_values; /* the values their messages show */
     double *seeds;     /* seeds and results of directional and adjoint derivatives */
     double *p_trial, *tau_trial; /* parameters and event times a setter would give */
     double *p_pending;   /* tunable parameters set in Continuous-Time Mode, for the next event */

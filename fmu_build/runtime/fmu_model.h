@@ -62,8 +62,13 @@ typedef struct {
     const int *x_vr;          /* value reference of each state */
     const int *x0_exact;      /* 1 where the start value of a state is a settable number */
     int n_parameter_checks, n_state_checks;
-    const char *const *check_messages; /* parameter checks first, then state checks */
+    const char *const *check_messages; /* parameter checks first, then state checks; '\x1f' marks a value */
     const char *const *check_names;
+    /* the values of each message: check k's end in its group's value vector (parameter checks,
+     * then state checks, each from 0), whether each value is an Integer, the largest group */
+    const int *check_value_end;
+    const int *check_value_integer;
+    int max_check_values;
     /* the time events after which the state equations use each parameter (a pulse's time and
      * amplitude): those of p[k] are event_use[event_use_start[k] .. event_use_start[k + 1]) */
     const int *event_use_start;
@@ -74,9 +79,9 @@ typedef struct {
     CasadiFunction jvp;
     /* (t, x, u, p, r, bar_dx, bar_z) -> (bar_x, bar_u) */
     CasadiFunction vjp;
-    /* p -> tau (event times) ; p -> q ; p -> x0 ; p -> parameter checks */
+    /* p -> tau (event times) ; p -> q ; p -> x0 ; p -> (parameter checks, their message values) */
     CasadiFunction events, calc, x0, parameter_checks;
-    /* (t, x, u, p, r) -> state checks */
+    /* (t, x, u, p, r) -> (state checks, their message values) */
     CasadiFunction state_checks;
     double default_tolerance;
 } ModelInfo;

@@ -26,7 +26,9 @@ protected
   Real beta(unit="1") "Hill factor CN/(Km + CN)";
 equation
   for i in 1:nMax - 1 loop
-    assert(i >= n or t_pulse[i + 1] >= t_pulse[i], "pulse times t_pulse[1..n] must not decrease");
+    assert(i >= n or t_pulse[i + 1] >= t_pulse[i], "pulse times t_pulse[1..n] must not decrease: t_pulse["
+      + String(i + 1) + "] = " + String(t_pulse[i + 1]) + " s is before t_pulse[" + String(i) + "] = "
+      + String(t_pulse[i]) + " s");
   end for;
   Rk[1] = 1;
   for i in 2:nMax loop
