@@ -142,6 +142,7 @@ def load_package(root: Path) -> Package:
             tree = parsed
         else:
             tree.extend(parsed)
+    _inline_types(tree)
     assertions = _rewrite_asserts(tree, files)
     models = [name for name in _ordered_classes(root, root.name) if _is_model(tree, name)]
     return Package(root, tree, files, models, assertions)
@@ -180,6 +181,58 @@ def _lookup_class(tree, full_name: str):
 def _is_model(tree, full_name: str) -> bool:
     cls = _lookup_class(tree, full_name)
     return cls is not None and cls.type in ("model", "block") and not cls.partial
+
+
+_BUILTIN_TYPES = ("Real", "Integer", "Boolean")
+
+
+def _inline_types(tree):
+    """Declare variables of a derived type (`type Time = Real(unit="s", ...)`) as the built-in
+    type with the derived type's modifiers first: pymoca drops the array dimensions of a
+    variable whose type is a derived type (`Types.Time t[n]` becomes a scalar)."""
+    from pymoca import ast
+
+    def resolve(scope: str, name: str):
+        while True:
+            full = f"{scope}.{name}" if scope else name
+            cls = _lookup_class(tree, full)
+            if cls is not None:
+                return cls, full
+            if not scope:
+                return None, None
+            scope = scope.rpartition(".")[0]
+
+    def base(cls, full: str, seen=()):
+        """(built-in type, modification arguments from the outermost type inwards) of a derived type."""
+        if cls.type != "type" or len(cls.extends) != 1 or full in seen:
+            return None
+        extends = cls.extends[0]
+        parent = str(extends.component)
+        arguments = list(extends.class_modification.arguments) if extends.class_modification else []
+        if parent in _BUILTIN_TYPES:
+            return parent, arguments
+        inner_cls, inner_full = resolve(full.rpartition(".")[0], parent)
+        inner = base(inner_cls, inner_full, seen + (full,)) if inner_cls is not None else None
+        return (inner[0], inner[1] + arguments) if inner else None
+
+    def visit(cls, full_name: str):
+        for symbol in cls.symbols.values():
+            name = str(symbol.type)
+            if name in _BUILTIN_TYPES:
+                continue
+            type_cls, type_full = resolve(full_name, name)
+            found = base(type_cls, type_full) if type_cls is not None else None
+            if found is None:
+                continue
+            builtin, arguments = found
+            symbol.type = ast.ComponentRef(name=builtin)
+            own = list(symbol.class_modification.arguments) if symbol.class_modification else []
+            symbol.class_modification = ast.ClassModification(arguments=arguments + own)  # the variable's own win
+        for child_name, child in cls.classes.items():
+            visit(child, f"{full_name}.{child_name}")
+
+    for name, cls in tree.classes.items():
+        visit(cls, name)
 
 
 def _rewrite_asserts(tree, files: dict[str, str]) -> dict[str, Assertion]:

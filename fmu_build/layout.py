@@ -88,7 +88,7 @@ def make_layout(model: ExplicitModel, identifier: str) -> Layout:
     for i, u in enumerate(model.inputs):
         add(name=u.name, kind="input", index=i, integer=False, causality="input", variability="continuous",
             initial=None, start=u.start if u.start is not None else 0.0, description=u.description, unit=u.unit,
-            min=u.min, max=u.max)
+            min=u.min, max=u.max, **_attributes(u))
     state_vrs = []
     for i, x in enumerate(model.states):
         exact = model.x0_exact[i]

@@ -106,3 +106,20 @@ def test_assert_message_values_are_computed_in_the_fmu(tmp_path):
         h.fmu.exitInitializationMode()
     assert "k = -0.25 must be positive (m = 3)" in h.last_error()
     h.free()
+
+
+def test_arrays_of_a_local_derived_type_keep_their_size_and_the_types_attributes(tmp_path):
+    from fmpy import read_model_description
+
+    root = package(tmp_path, '  parameter Types.Time t[3](each min=0) = {0.1, 0.2, 0.3} "times";\n'
+                             '  Types.Time x(start=0, fixed=true, displayUnit="s") "x";\nequation\n'
+                             '  der(x) = t[1] + t[3];')
+    (root / "Types.mo").write_text('within P;\npackage Types "types"\n'
+                                   '  type Time = Real(final quantity="Time", final unit="s", displayUnit="ms") "time";\n'
+                                   'end Types;\n')
+    built = build_package(root, tmp_path / "out")
+    md = read_model_description(str(next(b.path for b in built if b.version == 2)))
+    variables = {v.name: v for v in md.modelVariables}
+    assert [variables[f"t[{i}]"].start for i in (1, 2, 3)] == ["0.1", "0.2", "0.3"]
+    assert (variables["t[3]"].unit, variables["t[3]"].displayUnit, variables["t[3]"].quantity) == ("s", "ms", "Time")
+    assert (variables["x"].unit, variables["x"].displayUnit) == ("s", None)  # its own displayUnit wins: s

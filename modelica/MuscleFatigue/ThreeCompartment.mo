@@ -1,16 +1,16 @@
 within MuscleFatigue;
 model ThreeCompartment "Liu-Brown-Yue three-compartment model of motor-unit activation, fatigue and recovery"
-  parameter Real M0(unit="1", min=0) = 100 "Size of the motor-unit pool, in percent (100)";
-  parameter Real F(unit="1/s", min=0) = 0.0206 "Fatigue rate: active units becoming fatigued";
-  parameter Real R(unit="1/s", min=0) = 0.0084 "Recovery rate: fatigued units becoming resting";
+  parameter Types.MotorUnits M0(min=0) = 100 "Size of the motor-unit pool, in percent (100)";
+  parameter Types.Rate F(min=0) = 0.0206 "Fatigue rate: active units becoming fatigued";
+  parameter Types.Rate R(min=0) = 0.0084 "Recovery rate: fatigued units becoming resting";
   parameter Real pA(unit="1", min=0) = 1 "Exponent on MA in the running integral aP";
   parameter Real pF(unit="1", min=0) = 1 "Exponent on MF in the running integral bP";
-  input Real B(unit="1/s", start=0) "Brain effort: rate at which resting units are activated (physically B >= 0)";
-  output Real MA(unit="1", start=0, fixed=true, nominal=100) "Active motor units, in percent of the pool";
-  output Real MF(unit="1", start=0, fixed=true, nominal=100) "Fatigued motor units, in percent of the pool";
-  output Real Muc(unit="1") "Resting (uncommitted) motor units, in percent of the pool";
-  output Real a(unit="s", start=0, fixed=true, nominal=1000) "Running integral of MA (metric a), in percent times seconds";
-  output Real b(unit="s", start=0, fixed=true, nominal=1000) "Running integral of MF (metric b), in percent times seconds";
+  input Types.Rate B(start=0) "Brain effort: rate at which resting units are activated (physically B >= 0)";
+  output Types.MotorUnits MA(start=0, fixed=true) "Active motor units, in percent of the pool";
+  output Types.MotorUnits MF(start=0, fixed=true) "Fatigued motor units, in percent of the pool";
+  output Types.MotorUnits Muc "Resting (uncommitted) motor units, in percent of the pool";
+  output Types.MotorUnitTime a(start=0, fixed=true) "Running integral of MA (metric a), in percent times seconds";
+  output Types.MotorUnitTime b(start=0, fixed=true) "Running integral of MF (metric b), in percent times seconds";
   output Real c(unit="1", start=0, fixed=true) "Running integral of B (metric c)";
   output Real e(unit="1/s", start=0, fixed=true) "Running integral of B^2 (effort cost)";
   output Real aP(start=0, fixed=true) "Running integral of MA^pA (MA in percent; unit s when pA = 1)";
