@@ -704,6 +704,9 @@ Status core_update_discrete(Instance *inst, int *rhs_changed, int *next_event_de
  * parameters set in Continuous-Time Mode wait for an event. */
 Status core_completed_step(Instance *inst, int *enter_event_mode) {
     int j, due = inst->pending || inst->announce;
+    Status s = core_ensure_parameters(inst); /* the event times of the parameters in effect */
+    *enter_event_mode = 0;
+    if (s != ST_OK) return s;
     for (j = 0; j < inst->m->nr && !due; j++)
         if ((inst->time >= inst->tau[j]) != (inst->r[j] != 0.0)) due = 1;
     *enter_event_mode = due;
