@@ -1,4 +1,4 @@
-"""fatigue-opt: the command line, a thin layer over tools.api, tools.reproduce, tools.adjoint,
+"""fatigue-opt: the command line, a thin layer over tools.api, tools.reproduce, tools.certify,
 tools.report and gui."""
 from __future__ import annotations
 
@@ -79,17 +79,18 @@ def cmd_solve(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from .adjoint import certify_file
+    from .api import ensure_fmus
+    from .certify import certify_file, format_certificate
 
     try:
         if not args.no_write:
             check_writable(args.result)
-        certificate = certify_file(args.result, write=not args.no_write)
-    except ValueError as exc:  # ResultError and the adjoint module's own input errors
+        # the project's own FMUs, matched by SHA-256; never the file the result names
+        fmu_dir = ensure_fmus(args.check_fmu_dir or args.fmu_dir, progress=_say)
+        certificate = certify_file(args.result, write=not args.no_write, fmu_dir=fmu_dir)
+    except ValueError as exc:  # ResultError, CertificateError, DestinationError: a broken file or place
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    from .adjoint import format_certificate
-
     _say(format_certificate(certificate))
     return EXIT_OK if certificate["verdict"] == "holds" else EXIT_FAILED
 
@@ -154,9 +155,11 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, required=True, help="directory for result.json and trajectory.csv")
     s.add_argument("--report", type=Path, default=None, help="also write a PDF report")
     s.set_defaults(handler=cmd_solve)
-    c = sub.add_parser("check", help="check the necessary optimality conditions of a result file")
+    c = sub.add_parser("check", help="check a result file: feasible, reproduced, necessary conditions of optimality")
     c.add_argument("result", type=Path)
     c.add_argument("--no-write", action="store_true", help="do not add the certificate to the result file")
+    c.add_argument("--fmu-dir", dest="check_fmu_dir", type=Path, default=None, metavar="DIR",
+                   help="the project's FMUs to match the result's SHA-256 against (default build/fmus)")
     c.set_defaults(handler=cmd_check)
     r = sub.add_parser("reproduce", help="reproduce the tables of a seed document")
     r.add_argument("which", choices=["thesis", "bakir"])
