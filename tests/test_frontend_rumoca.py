@@ -158,6 +158,8 @@ def flat_model(model_file: Path, model: str, roots: Path) -> dict:
     declarations, equations = text.split("\nequation\n")
     parameters, starts, algebraic, derivative = {}, {}, {}, {}
     for line in declarations.splitlines()[1:]:
+        if line.strip() in ("protected", "public"):  # visibility sections of the flat model
+            continue
         m = re.match(r"\s*(parameter )?(?:input |output )?(Real|Integer)(?:\[(\d+)\])? ([\w.]+)\((.*?)\)"
                      r"(?: = (.*?))?(?: \"[^\"]*\")?;$", line)
         assert m, f"unread declaration {line!r}"
@@ -221,7 +223,8 @@ def unrolled_package(into: Path) -> Path:
     package = into / "MuscleFatigue"
     shutil.copytree(PACKAGE, package)
     path = package / "DingForceFatigue.mo"
-    text = path.read_text()
+    # rumoca 0.10.2 cannot render String(...) in flat Modelica: the assert messages become plain text
+    text = re.sub(r'assert\(([^,;]*), "[^;]*\);', r'assert(\1, "assertion");', path.read_text())
     size = int(re.search(r"parameter Integer nMax = (\d+)", text).group(1))
     loop = re.compile(r"^( *)for (\w+) in (\d+):(.+?) loop\n(.*?)^\1end for;\n", re.M | re.S)
 
