@@ -109,7 +109,7 @@ MUTANTS = [
       "        if (0 && !isfinite(x[i]))\n            return core_fail(inst, ST_ERROR, \"SetContinuousStates",
       "tests/test_pinned_fmu_nan.py", "-k", "states_and_time"),
     m("ThreeCompartment: fatigue rate F 1 % off", "modelica/MuscleFatigue/ThreeCompartment.mo",
-      'F(unit="1/s", min=0) = 0.0206', 'F(unit="1/s", min=0) = 0.020806',
+      'Types.Rate F(min=0) = 0.0206', 'Types.Rate F(min=0) = 0.020806',
       "tests/test_published_baselines.py", "-k", "constant_effort"),
     m("Ding: tau2*beta dropped from the force decay (seen by the second front end)",
       "modelica/MuscleFatigue/DingForceFatigue.mo",
