@@ -13,8 +13,8 @@ XCB_PACKAGES := libx11-6 libx11-xcb1 libxcb1 libxcb-cursor0 libxcb-glx0 libxcb-i
 	libxcb-util1 libxcb-xfixes0 libxcb-xkb1 libxkbcommon-x11-0
 WAYLAND_PACKAGES := libwayland-client0 libwayland-cursor0 libwayland-egl1
 # and what the tests use: Xvfb, xwininfo, ImageMagick's import (the desktop tool on a real X
-# server), valgrind (the FMUs' leak tests).
-TEST_PACKAGES := xvfb x11-utils imagemagick valgrind
+# server), valgrind (the FMUs' leak tests), libicu72 (OMSimulator, in the importer tests).
+TEST_PACKAGES := xvfb x11-utils imagemagick valgrind libicu72
 APT_PACKAGES := gcc libc6-dev $(QT_PACKAGES) $(XCB_PACKAGES) $(WAYLAND_PACKAGES) $(TEST_PACKAGES)
 # For looking at what the project produces (make look-tools): PDF pages as PNG.
 LOOK_PACKAGES := poppler-utils

@@ -26,7 +26,7 @@ _PYMOCA_OPTIONS = {
     "unroll_loops": True,
     "cache": False,
 }
-VENDOR_ANNOTATION = "__MuscleFatigue"
+VENDOR_ANNOTATION = "__FatigueOpt"  # named after the tool, as Modelica asks of vendor annotations
 _ASSERT_PREFIX = "_assert"
 
 
@@ -52,14 +52,24 @@ class Variable:
     # number where those parameters are structural
     min_expr: ca.SX | None = None
     max_expr: ca.SX | None = None
+    quantity: str | None = None
+    display_unit: str | None = None
+    nominal: float | None = None
+
+
+MESSAGE_VALUE = "\x1f"  # where a String(expression) of an assert message goes (see Assertion.values)
 
 
 @dataclass
 class Assertion:
     indicator: str  # name of the indicator variable (1 when the condition holds)
-    message: str
+    message: str  # the literal text; MESSAGE_VALUE marks each value
     file: str
     line: int | None
+    # the variables that hold each String(expression) of the message (indexed like the
+    # indicator inside a for-loop), and whether each is an Integer
+    values: list[str] = field(default_factory=list)
+    integer: list[bool] = field(default_factory=list)
 
 
 @dataclass
@@ -132,6 +142,7 @@ def load_package(root: Path) -> Package:
             tree = parsed
         else:
             tree.extend(parsed)
+    _inline_types(tree)
     assertions = _rewrite_asserts(tree, files)
     models = [name for name in _ordered_classes(root, root.name) if _is_model(tree, name)]
     return Package(root, tree, files, models, assertions)
@@ -172,6 +183,58 @@ def _is_model(tree, full_name: str) -> bool:
     return cls is not None and cls.type in ("model", "block") and not cls.partial
 
 
+_BUILTIN_TYPES = ("Real", "Integer", "Boolean")
+
+
+def _inline_types(tree):
+    """Declare variables of a derived type (`type Time = Real(unit="s", ...)`) as the built-in
+    type with the derived type's modifiers first: pymoca drops the array dimensions of a
+    variable whose type is a derived type (`Types.Time t[n]` becomes a scalar)."""
+    from pymoca import ast
+
+    def resolve(scope: str, name: str):
+        while True:
+            full = f"{scope}.{name}" if scope else name
+            cls = _lookup_class(tree, full)
+            if cls is not None:
+                return cls, full
+            if not scope:
+                return None, None
+            scope = scope.rpartition(".")[0]
+
+    def base(cls, full: str, seen=()):
+        """(built-in type, modification arguments from the outermost type inwards) of a derived type."""
+        if cls.type != "type" or len(cls.extends) != 1 or full in seen:
+            return None
+        extends = cls.extends[0]
+        parent = str(extends.component)
+        arguments = list(extends.class_modification.arguments) if extends.class_modification else []
+        if parent in _BUILTIN_TYPES:
+            return parent, arguments
+        inner_cls, inner_full = resolve(full.rpartition(".")[0], parent)
+        inner = base(inner_cls, inner_full, seen + (full,)) if inner_cls is not None else None
+        return (inner[0], inner[1] + arguments) if inner else None
+
+    def visit(cls, full_name: str):
+        for symbol in cls.symbols.values():
+            name = str(symbol.type)
+            if name in _BUILTIN_TYPES:
+                continue
+            type_cls, type_full = resolve(full_name, name)
+            found = base(type_cls, type_full) if type_cls is not None else None
+            if found is None:
+                continue
+            builtin, arguments = found
+            symbol.type = ast.ComponentRef(name=builtin)
+            own = list(symbol.class_modification.arguments) if symbol.class_modification else []
+            symbol.class_modification = ast.ClassModification(arguments=arguments + own)  # the variable's own win
+        for child_name, child in cls.classes.items():
+            visit(child, f"{full_name}.{child_name}")
+
+    for name, cls in tree.classes.items():
+        visit(cls, name)
+
+
 def _rewrite_asserts(tree, files: dict[str, str]) -> dict[str, Assertion]:
     """Replace every `assert(cond, msg)` equation by `_assertK = if cond then 1 else 0`.
 
@@ -191,15 +254,32 @@ def _rewrite_asserts(tree, files: dict[str, str]) -> dict[str, Assertion]:
         seen_in_file[path] = k + 1
         return lines[k] if k < len(lines) else None
 
-    def new_assertion(eq, path: str) -> str:
+    def new_assertion(eq, path: str, cls, loop: str | None, dimensions, position) -> tuple[str, list]:
+        """The assertion of `eq`, and the equations that compute its message's values."""
         line = source_line(path)
         args = getattr(eq, "arguments", [])
-        message = getattr(args[1], "value", None) if len(args) >= 2 else None
-        if not isinstance(message, str):
-            raise ModelError("assert needs a condition and a string literal message", path, line)
+        parts = _message_parts(args[1]) if len(args) >= 2 else None
+        if parts is None:
+            raise ModelError("assert needs a condition and a message: a string, or strings and "
+                             "String(expression) joined by +", path, line)
         name = f"{_ASSERT_PREFIX}{len(assertions) + 1}"
-        assertions[name] = Assertion(name, message, path, line)
-        return name
+        assertion = Assertion(name, "", path, line)
+        equations, text = [], []
+        for part in parts:
+            if isinstance(part, str):
+                text.append(part.replace(MESSAGE_VALUE, " "))
+                continue
+            value = f"{name}_v{len(assertion.values) + 1}"
+            cls.symbols[value] = _real_symbol(value, dimensions, cls)
+            left = ast.ComponentRef(name=value, indices=[[copy.deepcopy(position)]]) if position is not None else \
+                ast.ComponentRef(name=value)
+            equations.append(ast.Equation(left=left, right=part))
+            assertion.values.append(value)
+            assertion.integer.append(_integer_expression(part, loop, cls))
+            text.append(MESSAGE_VALUE)
+        assertion.message = "".join(text)
+        assertions[name] = assertion
+        return name, equations
 
     def indicator(cond):
         return ast.IfExpression(conditions=[cond],
@@ -210,10 +290,12 @@ def _rewrite_asserts(tree, files: dict[str, str]) -> dict[str, Assertion]:
         new_equations = []
         for eq in cls.equations:
             if _is_assert(eq):
-                name = new_assertion(eq, path)
-                cls.symbols[name] = _real_symbol(name, [[ast.Primary(value=None)]], cls)
+                scalar = [[ast.Primary(value=None)]]
+                name, values = new_assertion(eq, path, cls, None, scalar, None)
+                cls.symbols[name] = _real_symbol(name, scalar, cls)
                 new_equations.append(ast.Equation(left=ast.ComponentRef(name=name),
                                                   right=indicator(eq.arguments[0])))
+                new_equations.extend(values)
                 continue
             if isinstance(eq, ast.ForEquation) and any(_is_assert(e) for e in eq.equations):
                 if len(eq.indices) != 1 or not isinstance(eq.indices[0].expression, ast.Slice):
@@ -226,15 +308,20 @@ def _rewrite_asserts(tree, files: dict[str, str]) -> dict[str, Assertion]:
                 position = ast.Expression(operator="+", operands=[
                     ast.Expression(operator="-", operands=[ast.ComponentRef(name=index.name), start]),
                     ast.Primary(value=1)])
-                body = []
+                body, loops = [], []
                 for inner in eq.equations:
                     if _is_assert(inner):
-                        name = new_assertion(inner, path)
+                        name, values = new_assertion(inner, path, cls, index.name, [[size]], position)
                         cls.symbols[name] = _real_symbol(name, [[size]], cls)
                         inner = ast.Equation(left=ast.ComponentRef(name=name, indices=[[position]]),
                                              right=indicator(inner.arguments[0]))
+                        # one loop per value: pymoca maps a loop of several equations into one matrix
+                        loops += [ast.ForEquation(indices=copy.deepcopy(eq.indices), equations=[v]) for v in values]
                     body.append(inner)
                 eq.equations = body
+                new_equations.append(eq)
+                new_equations.extend(loops)
+                continue
             new_equations.append(eq)
         cls.equations = new_equations
         for name, child in cls.classes.items():
@@ -245,6 +332,36 @@ def _rewrite_asserts(tree, files: dict[str, str]) -> dict[str, Assertion]:
     return assertions
 
 
+def _message_parts(node) -> list | None:
+    """An assert message as its literal strings and the expressions of its String(...) calls."""
+    from pymoca import ast
+
+    if isinstance(node, ast.Primary) and isinstance(node.value, str):
+        return [node.value]
+    if isinstance(node, ast.Expression) and str(node.operator) == "String" and len(node.operands) == 1:
+        return [node.operands[0]]
+    if isinstance(node, ast.Expression) and node.operator == "+" and len(node.operands) == 2:
+        left, right = _message_parts(node.operands[0]), _message_parts(node.operands[1])
+        if left is not None and right is not None and (isinstance(left[0], str) or isinstance(right[0], str)
+                                                       or len(left) + len(right) > 2):
+            return left + right
+    return None
+
+
+def _integer_expression(node, loop: str | None, cls) -> bool:
+    """Integer literals, loop indices, Integer variables and their sums, differences and products."""
+    from pymoca import ast
+
+    if isinstance(node, ast.Primary):
+        return isinstance(node.value, int) and not isinstance(node.value, bool)
+    if isinstance(node, ast.ComponentRef):
+        symbol = cls.symbols.get(node.name)
+        return node.name == loop or (symbol is not None and str(symbol.type) == "Integer")
+    if isinstance(node, ast.Expression) and node.operator in ("+", "-", "*"):
+        return all(_integer_expression(o, loop, cls) for o in node.operands)
+    return False
+
+
 def _is_assert(eq) -> bool:
     return type(eq).__name__ == "Function" and getattr(eq, "name", None) == "assert"
 
@@ -253,7 +370,7 @@ def _real_symbol(name: str, dimensions, parent):
     from pymoca import ast
 
     return ast.Symbol(name=name, type=ast.ComponentRef(name="Real"), dimensions=dimensions,
-                      comment="assertion indicator", parent=parent)
+                      comment="assertion indicator or message value", parent=parent)
 
 
 # ----------------------------------------------------------------------------------------
@@ -349,7 +466,9 @@ class _ScalarBuilder:
                 unit=getattr(var, "unit", None) or None,
                 min=_numeric_element(var.min, i, n), max=_numeric_element(var.max, i, n),
                 start=None, start_expr=None, fixed=bool(var.fixed) if not isinstance(var.fixed, ca.MX) else True,
-                output=name in self.outputs, tunable=name in self.tunable, sym=e, der_sym=d))
+                output=name in self.outputs, tunable=name in self.tunable, sym=e, der_sym=d,
+                quantity=_text_attribute(declared, "quantity"), display_unit=_text_attribute(declared, "displayUnit"),
+                nominal=_nominal(var.nominal, i, n) if _declares(declared, "nominal") else None))
         self.variables.extend(scalars)
         self._pymoca_vars.append((var, scalars))
 
@@ -417,6 +536,23 @@ def _substitute_bindings(variables: list[Variable]):
         new = ca.substitute([v.start_expr for v in holders], syms, [v.start_expr for v in bound])
         for v, e in zip(holders, new):
             v.start_expr = e
+
+
+def _text_attribute(symbol, name: str) -> str | None:
+    """A string attribute (quantity, displayUnit) of the flattened declaration, or None."""
+    value = getattr(getattr(symbol, name, None), "value", None) if symbol is not None else None
+    return value if isinstance(value, str) and value else None
+
+
+def _declares(symbol, name: str) -> bool:
+    return symbol is not None and getattr(getattr(symbol, name, None), "value", None) is not None
+
+
+def _nominal(value, i: int, n: int) -> float | None:
+    if isinstance(value, ca.MX) and not value.is_constant():
+        return None  # a nominal written as an expression of parameters is not carried into the FMU
+    x = _numeric_element(value, i, n) if value is not None else None
+    return x if x is not None and np.isfinite(x) and x != 0.0 else None
 
 
 def _declared_array(symbol) -> bool:

@@ -117,7 +117,7 @@ MUTANTS = [
       "if (st->checksum != checksum(st, size))", "if (0 && st->checksum != checksum(st, size))",
       "tests/test_fmu_trust_state.py", "-k", "flipped_byte"),
     m("ThreeCompartment: fatigue rate F 1 % off", "modelica/MuscleFatigue/ThreeCompartment.mo",
-      'F(unit="1/s", min=0) = 0.0206', 'F(unit="1/s", min=0) = 0.020806',
+      'Types.Rate F(min=0) = 0.0206', 'Types.Rate F(min=0) = 0.020806',
       "tests/test_published_baselines.py", "-k", "constant_effort"),
     m("Ding: tau2*beta dropped from the force decay (seen by the second front end)",
       "modelica/MuscleFatigue/DingForceFatigue.mo",
