@@ -111,7 +111,7 @@ MUTANTS = [
       "        if (0 && !isfinite(x[i]))\n            return core_fail(inst, ST_ERROR, \"SetContinuousStates",
       "tests/test_pinned_fmu_nan.py", "-k", "states_and_time"),
     m("FMU: a pulse that fired can be moved (issue 9)", "fmu_build/runtime/fmu_core.c",
-      "if (!(t > inst->start_time) || m->nr == 0) return ST_OK;", "if (1) return ST_OK;",
+      "    if (!(t > inst->start_time) || m->nr == 0 || memcmp(", "    if (1 || memcmp(",
       "tests/test_fmu_trust_values.py", "-k", "fired_pulse_cannot_be_moved"),
     m("FMU: a deserialized state's checksum not compared (issue 9)", "fmu_build/runtime/fmu_state.c",
       "if (st->checksum != checksum(st, size))", "if (0 && st->checksum != checksum(st, size))",
