@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .problems import EFFORT_MODEL, MODELS, PULSE_MODEL, Problem, problem_from_dict, problem_to_dict
+from .problems import EFFORT_MODEL, MODELS, PULSE_MODEL, Problem, problem_from_dict, problem_to_dict, shown
 from .solution import Solution
 
 FORMAT = "fatigue-opt result"
@@ -203,13 +203,40 @@ def load_result(path: str | Path) -> dict:
     """Read and check a result file; ResultError says what is wrong with it."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(path.read_text(encoding="utf-8"), object_pairs_hook=_unique_keys(path),
+                          parse_constant=_no_constant(path))
     except OSError as exc:
         raise ResultError(f"{path}: cannot read the file: {exc.strerror}") from None
     except json.JSONDecodeError as exc:
         raise ResultError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise ResultError(f"{path}: expected a result file, got arrays or objects nested too deeply to read") from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        if isinstance(exc, ResultError):
+            raise
+        raise ResultError(f"{path}: not a readable result: {str(exc)[:200]}") from None
     check_result(data, str(path))
     return data
+
+
+def _unique_keys(path: Path):
+    """Refuse a key given twice in one object: readers disagree on which one counts (Python's
+    json takes the last, others the first), so a check of one would not hold for the other."""
+    def pairs(items):
+        data = {}
+        for key, value in items:
+            if key in data:
+                raise ResultError(f"{path}: key {key[:60]!r} appears twice in one object")
+            data[key] = value
+        return data
+    return pairs
+
+
+def _no_constant(path: Path):
+    """NaN and Infinity are not JSON (the writers put null); Python's json would accept them."""
+    def refuse(name):
+        raise ResultError(f"{path}: {name} is not a JSON number (non-finite values are written as null)")
+    return refuse
 
 
 def check_result(data, source: str):
@@ -220,6 +247,8 @@ def check_result(data, source: str):
         raise ResultError(f"{source}: missing key(s) {', '.join(missing)}; is this a fatigue-opt result file?")
     if data["format"] != FORMAT:
         raise ResultError(f"{source}: format is {data['format']!r}, expected {FORMAT!r}")
+    if "version" in data and (data["version"] != FORMAT_VERSION or isinstance(data["version"], bool)):
+        raise ResultError(f"{source}: version is {shown(data['version'])}, this fatigue-opt reads version {FORMAT_VERSION}")
     try:
         problem = problem_from_dict(data["problem"], f"{source} [problem]")
     except ValueError as exc:
@@ -277,8 +306,15 @@ def check_result(data, source: str):
 
 
 def _finite(value, where: str):
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ResultError(f"{where}: expected a finite number, got {value!r}")
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not _fits_float(value):
+        raise ResultError(f"{where}: expected a finite number, got {shown(value)}")
+
+
+def _fits_float(value) -> bool:
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an integer too large for a float
+        return False
 
 
 def result_problem(data: dict) -> Problem:

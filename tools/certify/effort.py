@@ -8,6 +8,7 @@ import numpy as np
 from ..problems import EffortProblem
 from ..published import THESIS_TABLE, THESIS_WEIGHTS, thesis_metrics
 from .conditions import CertificateError, condition
+from .feasibility import BOUND_TOLERANCE
 from .symbolic import Integrators, SymbolicModel, parameter_values, segment_params
 
 # Relative first-order effect on J of the residual of eq. 18 (see _effort_scale). The optimizer
@@ -157,13 +158,28 @@ def unbounded_conditions(sm: SymbolicModel, problem: EffortProblem, data: dict) 
     efforts = evidence.get("efforts", []) if isinstance(evidence, dict) else None
     if not isinstance(efforts, list) or not all(isinstance(b, (int, float)) and np.isfinite(b) for b in efforts):
         raise CertificateError("evidence.efforts: expected a list of finite efforts in 1/s")
+    from ..effort import UNBOUNDED_FACTOR
+
     ig = effort_integrators(sm, problem)
     values = [effort_objective(sm, problem, np.full(problem.intervals, b), ig) for b in efforts]
+    zero = effort_objective(sm, problem, np.zeros(problem.intervals), ig)
     growing = len(values) >= 2 and all(b > a for a, b in zip(values, values[1:]))
+    # growth alone is no evidence (J1 grows from B = 0 to 0.5 and has an optimum): as the solver
+    # claims it, J must leave J(B = 0) by a factor UNBOUNDED_FACTOR along feasible efforts, and
+    # on a bounded control set no J is unbounded (continuous on a compact set)
+    far = growing and values[-1] > zero + UNBOUNDED_FACTOR * max(1.0, abs(zero))
+    lower = -np.inf if problem.lower is None else problem.lower
+    upper = np.inf if problem.upper is None else problem.upper
+    outside = max([0.0, *(max(lower - b, b - upper) for b in efforts)])
     return [condition("unbounded: J grows along the evidence", "J recomputed from the Modelica source for "
                       "the constant efforts of the evidence: " + ", ".join(
-                          f"B = {b:g} 1/s: J = {v:.4g}" for b, v in zip(efforts, values)),
-                      0.0 if growing else 1.0, 0.0)]
+                          f"B = {b:g} 1/s: J = {v:.4g}" for b, v in zip(efforts, values))
+                      + f"; it must grow and exceed J(B = 0) = {zero:.4g} by {UNBOUNDED_FACTOR:g} x max(1, |J(0)|)",
+                      0.0 if far else 1.0, 0.0),
+            condition("unbounded: evidence within the bounds", f"largest distance of an effort of the evidence "
+                      f"outside [{lower:g}, {upper:g}] 1/s", outside, BOUND_TOLERANCE, "1/s"),
+            condition("unbounded: the control set is unbounded", "a bounded effort gives a bounded J",
+                      0.0 if np.isinf(lower) or np.isinf(upper) else 1.0, 0.0)]
 
 
 def effort_objective(sm: SymbolicModel, problem: EffortProblem, u: np.ndarray, ig: Integrators) -> float:

@@ -18,12 +18,16 @@ from .symbolic import Integrators, SymbolicModel
 # (solver.tolerance, 1e-10 by default: 1e-7). Measured on honest results at 1e-10 (objective,
 # final state, trajectory, metrics): j1 3e-10, 1e-9, 1e-9, 1.2e-9; bakir_times 2e-10, 2e-10,
 # 4e-10; 40 pulses over 1 s 4e-11, 2e-10, 3e-10. A tampered number (MA x 1.5) is off by 0.5.
+# The tolerance is read from the result itself, so it is capped: a file claiming solver.tolerance
+# = 0.009 would otherwise have its numbers accepted to 900 %. Measured on bakir_times: 1.6e-7 at
+# tolerance 1e-6, 3e-2 at 9e-3 (not certifiable, and said so); j1 1.3e-8 even at 9e-3.
 AGREEMENT_PER_TOLERANCE = 1e3
 AGREEMENT_FLOOR = 1e-8
+AGREEMENT_CAP = 1e-5
 
 
 def agreement_tolerance(problem) -> float:
-    return max(AGREEMENT_FLOOR, AGREEMENT_PER_TOLERANCE * problem.solver.tolerance)
+    return min(AGREEMENT_CAP, max(AGREEMENT_FLOOR, AGREEMENT_PER_TOLERANCE * problem.solver.tolerance))
 
 
 class Samples:
