@@ -1,0 +1,75 @@
+"""Valid problems at the edges of the schema that solved but were not certified, or lost their
+solve to a traceback, after issue 9 (attack by an outside reviewer)."""
+from __future__ import annotations
+
+import json
+
+from tools.cli import main
+
+EFFORT_AT_PARAMETER_MINS = """
+[model]
+name = "ThreeCompartment"
+[model.parameters]
+F = 0.0   # the min the Modelica source declares: no fatigue, no recovery
+R = 0.0
+[control]
+intervals = 30
+lower = 0.0
+[objective]
+weights = { MA = 1.0, MF = 0.0, B2 = 1.0 }
+"""
+
+ONE_PULSE_IN_A_MICROSECOND = """
+[model]
+name = "DingForceFatigue"
+[horizon]
+t_final = 1e-6
+[pulses]
+count = 1
+min_interval = 1e-6
+optimize = ["amplitudes"]
+"""
+
+
+def solve_and_check(text: str, tmp_path, fmu_dir, capsys) -> tuple[int, int, dict, str]:
+    problem = tmp_path / "problem.toml"
+    problem.write_text(text, encoding="utf-8")
+    out = tmp_path / "out"
+    solved = main(["--fmu-dir", str(fmu_dir), "solve", str(problem), "--out", str(out)])
+    capsys.readouterr()
+    checked = main(["--fmu-dir", str(fmu_dir), "check", str(out / "result.json")])
+    printed = capsys.readouterr().out
+    return solved, checked, json.loads((out / "result.json").read_text()), printed
+
+
+def test_parameters_at_their_declared_min_solve_and_certify(tmp_path, fmu_dir, capsys):
+    # F = 0: the FMU's b = int MF is 0, CVODES' -1.4e-22; a/b (null against -2e25) made the
+    # metrics residual inf, which JSON cannot hold: a traceback after the solve, nothing written.
+    # The MF column (0 against 1e-22) then failed the trajectory relative to max |MF| = 1e-22.
+    solved, checked, data, printed = solve_and_check(EFFORT_AT_PARAMETER_MINS, tmp_path, fmu_dir, capsys)
+    assert (solved, checked) == (0, 0), printed
+    assert data["metrics"]["b"] == 0.0 and data["certificate"]["verdict"] == "holds"
+
+
+def test_a_microsecond_train_certifies(tmp_path, fmu_dir, capsys):
+    # F(1e-6 s) ~ 1e-5 N: the FMU's absolute error was measured against max |F| alone
+    solved, checked, data, printed = solve_and_check(ONE_PULSE_IN_A_MICROSECOND, tmp_path, fmu_dir, capsys)
+    assert (solved, checked) == (0, 0), printed
+
+
+def test_a_residual_that_is_not_finite_fails_and_is_written(tmp_path, fmu_dir, capsys):
+    # a metric stored as null that the replay finds finite: residual inf; writing the certificate
+    # raised "Out of range float values" (exit 2, an unnamed error) instead of exit 1
+    problem = tmp_path / "problem.toml"
+    problem.write_text(EFFORT_AT_PARAMETER_MINS.replace("F = 0.0", "F = 0.01"), encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["--fmu-dir", str(fmu_dir), "solve", str(problem), "--out", str(out)]) == 0
+    path = out / "result.json"
+    data = json.loads(path.read_text())
+    data["metrics"]["a_over_b"] = None
+    path.write_text(json.dumps(data))
+    capsys.readouterr()
+    assert main(["--fmu-dir", str(fmu_dir), "check", str(path)]) == 1
+    certificate = json.loads(path.read_text())["certificate"]
+    metrics = next(c for c in certificate["conditions"] if c["name"] == "metrics reproduced")
+    assert metrics["verdict"] == "fails" and "not finite" in metrics["description"]
