@@ -73,3 +73,25 @@ def test_a_residual_that_is_not_finite_fails_and_is_written(tmp_path, fmu_dir, c
     certificate = json.loads(path.read_text())["certificate"]
     metrics = next(c for c in certificate["conditions"] if c["name"] == "metrics reproduced")
     assert metrics["verdict"] == "fails" and "not finite" in metrics["description"]
+
+
+EXPONENTS_1_5 = """
+[model]
+name = "ThreeCompartment"
+[control]
+intervals = 30
+lower = 0.0
+[objective]
+weights = { MA = 1.0, MF = 0.5, B2 = 1.0 }
+exponents = { MA = 1.5, MF = 1.5 }
+"""
+
+
+def test_a_certificate_that_cannot_be_computed_is_one_line_not_a_traceback(tmp_path, fmu_dir, capsys):
+    # MA^1.5 from MA(0) = 0: CVODES on the symbolic path steps to MA < 0 (NaN) where the FMU does
+    # not. Still open (see the report): the solve is lost. Here: exit 1 and one line.
+    problem = tmp_path / "problem.toml"
+    problem.write_text(EXPONENTS_1_5, encoding="utf-8")
+    code = main(["--fmu-dir", str(fmu_dir), "solve", str(problem), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 1 and len(err.strip().splitlines()) == 1 and "certificate could not be computed" in err, err

@@ -60,8 +60,15 @@ def cmd_solve(args) -> int:
     check_destinations(args.out, [args.report])
     fmu_dir = _fmus(args)
     monitor = Monitor(report=_say)
+    from .certify import CertificateError  # solve_to certifies: it imports tools.certify anyway
+
     with sigint_cancels(monitor):
-        solution, data, path = solve_to(problem, args.out, fmu_dir, monitor)
+        try:
+            solution, data, path = solve_to(problem, args.out, fmu_dir, monitor)
+        except CertificateError as exc:  # a limit of the check, not of the input: exit 1, one line
+            print(f"error: the solve finished, but its certificate could not be computed, so nothing was "
+                  f"written: {exc}", file=sys.stderr)
+            return EXIT_FAILED
     _say(f"{problem.name}: {solution.status}: {solution.message}")
     _say(f"objective J = {solution.objective:.10g}; result in {path}")
     certificate = data.get("certificate")
