@@ -110,3 +110,18 @@ def test_another_format_version_is_broken(j1, tmp_path, fmu_dir, capsys):
     data = {**j1, "version": 999}
     code, out, err = check_text(json.dumps(data), tmp_path, fmu_dir, capsys)
     assert code == 2 and "version is 999" in err, err
+
+
+def test_a_result_file_larger_than_the_limit_is_refused_before_reading(j1, tmp_path, fmu_dir, capsys, monkeypatch):
+    from tools import results
+
+    text = json.dumps(j1)
+    monkeypatch.setattr(results, "MAX_RESULT_BYTES", len(text) - 1, raising=False)
+    code, out, err = check_text(text, tmp_path, fmu_dir, capsys)
+    assert code == 2 and f"at most {len(text) - 1} bytes" in err, err
+
+
+def test_a_device_is_not_read_as_a_result(fmu_dir, capsys):
+    # /dev/zero was read until the memory ran out
+    code = main(["--fmu-dir", str(fmu_dir), "check", "/dev/zero", "--no-write"])
+    assert code == 2 and "directory or device" in capsys.readouterr().err

@@ -27,6 +27,9 @@ from .solution import Solution
 FORMAT = "fatigue-opt result"
 FORMAT_VERSION = 1
 REQUIRED = ("format", "problem", "objective", "final_state", "trajectory", "solver", "status")
+# The largest honest result (MAX_INTERVALS = 10,000 intervals, 100,001 samples) has 20 MB and
+# checks in 45 s; a file five times larger is refused before it is read.
+MAX_RESULT_BYTES = 100_000_000
 
 
 class ResultError(ValueError):
@@ -203,6 +206,11 @@ def load_result(path: str | Path) -> dict:
     """Read and check a result file; ResultError says what is wrong with it."""
     path = Path(path)
     try:
+        if path.exists() and not path.is_file():
+            raise ResultError(f"{path}: expected a result file, got a directory or device")
+        if path.is_file() and path.stat().st_size > MAX_RESULT_BYTES:
+            raise ResultError(f"{path}: expected a result file of at most {MAX_RESULT_BYTES} bytes, got "
+                              f"{path.stat().st_size}")
         data = json.loads(path.read_text(encoding="utf-8"), object_pairs_hook=_unique_keys(path),
                           parse_constant=_no_constant(path))
     except OSError as exc:
