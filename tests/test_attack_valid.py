@@ -95,3 +95,24 @@ def test_a_certificate_that_cannot_be_computed_is_one_line_not_a_traceback(tmp_p
     code = main(["--fmu-dir", str(fmu_dir), "solve", str(problem), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 1 and len(err.strip().splitlines()) == 1 and "certificate could not be computed" in err, err
+
+
+FORTY_PULSES_AT_MIN_INTERVAL = """
+[model]
+name = "DingForceFatigue"
+[horizon]
+t_final = 0.4
+[pulses]
+count = 40          # nMax
+min_interval = 0.01 # exactly t_final / count: the evenly spread train is the only feasible one
+optimize = ["times"]
+"""
+
+
+def test_the_only_feasible_train_certifies(tmp_path, fmu_dir, capsys):
+    # 40 active gaps for 39 free times: the least-squares multipliers were negative (-6.8 to -48)
+    # although nonnegative ones satisfy KKT to 6e-17; the check failed an optimal train
+    solved, checked, data, printed = solve_and_check(FORTY_PULSES_AT_MIN_INTERVAL, tmp_path, fmu_dir, capsys)
+    assert (solved, checked) == (0, 0), printed
+    kkt = data["certificate"]["kkt"]
+    assert len(kkt["active_gaps"]) == 40 and min(kkt["multipliers"]) >= 0

@@ -150,7 +150,8 @@ def published_pulses(problem: PulseProblem, J: float, verdict_: str, status: str
 
 
 def _time_kkt(problem: PulseProblem, times: np.ndarray, d_t: np.ndarray):
-    """Least-squares multipliers of the active constraints g_i = t_{i+1} - t_i - I_m >= 0."""
+    """Least-squares multipliers of the active constraints g_i = t_{i+1} - t_i - I_m >= 0
+    (nonnegative least squares when they are not unique)."""
     n, T = problem.count, problem.t_final
     gaps = np.diff(np.concatenate([times, [T]])) - problem.min_interval
     active = [i for i in range(n) if gaps[i] <= ACTIVE]
@@ -164,7 +165,15 @@ def _time_kkt(problem: PulseProblem, times: np.ndarray, d_t: np.ndarray):
         if i >= 1:
             A[i - 1, col] -= 1.0  # times[i] starts it
     grad = d_t[1:]
-    if active:
+    if active and np.linalg.matrix_rank(A) < len(active):
+        # more active gaps than free times (every gap at min_interval: the only feasible train):
+        # the multipliers are not unique, and the least-squares ones may be negative where a
+        # nonnegative set exists. KKT asks for one: the nonnegative least squares find it.
+        from scipy.optimize import nnls
+
+        mu, _ = nnls(A, -grad)
+        residual = grad + A @ mu
+    elif active:
         mu, *_ = np.linalg.lstsq(A, -grad, rcond=None)
         residual = grad + A @ mu
     else:
