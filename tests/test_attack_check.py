@@ -53,7 +53,24 @@ def test_an_unbounded_claim_needs_more_than_some_growth(j1, tmp_path, fmu_dir, c
     data["status"] = "unbounded"
     data["evidence"] = {"unbounded": True, "efforts": [0.0, 0.001]}
     code, out, _ = check_text(json.dumps(data), tmp_path, fmu_dir, capsys)
-    assert code == 1 and failing(out) == ["unbounded: J grows along the evidence"], out
+    assert code == 1 and "unbounded: J grows along the evidence" in failing(out), out
+
+
+def test_an_unbounded_claim_with_evidence_of_the_files_choosing_fails(j1, tmp_path, fmu_dir, capsys):
+    # J1 grows from B = 0 to 0.5 past 1e3 x max(1, |J(0)|) (J(0.5) > 1000) and has an optimum
+    data = json.loads(json.dumps(j1))
+    data["status"] = "unbounded"
+    data["evidence"] = {"unbounded": True, "efforts": [0.0, 0.5]}
+    code, out, _ = check_text(json.dumps(data), tmp_path, fmu_dir, capsys)
+    assert code == 1 and failing(out) == ["unbounded: the evidence is the solver's probe"], out
+
+
+def test_an_honest_unbounded_result_certifies(tmp_path, fmu_dir, capsys):
+    out = tmp_path / "out"
+    assert main(["--fmu-dir", str(fmu_dir), "solve", str(paths.PROBLEMS / "j3_unbounded.toml"), "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["--fmu-dir", str(fmu_dir), "check", str(out / "result.json"), "--no-write"]) == 0
+    assert "[FAIL]" not in capsys.readouterr().out
 
 
 def test_unbounded_evidence_outside_the_bounds_fails(j1, tmp_path, fmu_dir, capsys):

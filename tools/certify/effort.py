@@ -158,7 +158,7 @@ def unbounded_conditions(sm: SymbolicModel, problem: EffortProblem, data: dict) 
     efforts = evidence.get("efforts", []) if isinstance(evidence, dict) else None
     if not isinstance(efforts, list) or not all(isinstance(b, (int, float)) and np.isfinite(b) for b in efforts):
         raise CertificateError("evidence.efforts: expected a list of finite efforts in 1/s")
-    from ..effort import UNBOUNDED_FACTOR
+    from ..effort import UNBOUNDED_FACTOR, UNBOUNDED_PROBE
 
     ig = effort_integrators(sm, problem)
     values = [effort_objective(sm, problem, np.full(problem.intervals, b), ig) for b in efforts]
@@ -171,7 +171,14 @@ def unbounded_conditions(sm: SymbolicModel, problem: EffortProblem, data: dict) 
     lower = -np.inf if problem.lower is None else problem.lower
     upper = np.inf if problem.upper is None else problem.upper
     outside = max([0.0, *(max(lower - b, b - upper) for b in efforts)])
-    return [condition("unbounded: J grows along the evidence", "J recomputed from the Modelica source for "
+    # the evidence is a stored result of the solver's probe, not a choice of the file: J1 grows
+    # from B = 0 to 0.5 (past the factor) although it has an optimum
+    probe = [-b for b in UNBOUNDED_PROBE]
+    own = len(efforts) >= 2 and [float(b) for b in efforts] == probe[:len(efforts)]
+    return [condition("unbounded: the evidence is the solver's probe", f"the constant efforts must be the "
+                      f"first two or more of {', '.join(f'{b:g}' for b in probe)} 1/s (those that did not overflow)",
+                      0.0 if own else 1.0, 0.0),
+            condition("unbounded: J grows along the evidence", "J recomputed from the Modelica source for "
                       "the constant efforts of the evidence: " + ", ".join(
                           f"B = {b:g} 1/s: J = {v:.4g}" for b, v in zip(efforts, values))
                       + f"; it must grow and exceed J(B = 0) = {zero:.4g} by {UNBOUNDED_FACTOR:g} x max(1, |J(0)|)",
