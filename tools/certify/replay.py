@@ -18,12 +18,16 @@ from .symbolic import Integrators, SymbolicModel
 # (solver.tolerance, 1e-10 by default: 1e-7). Measured on honest results at 1e-10 (objective,
 # final state, trajectory, metrics): j1 3e-10, 1e-9, 1e-9, 1.2e-9; bakir_times 2e-10, 2e-10,
 # 4e-10; 40 pulses over 1 s 4e-11, 2e-10, 3e-10. A tampered number (MA x 1.5) is off by 0.5.
+# The tolerance is read from the result itself, so it is capped: a file claiming solver.tolerance
+# = 0.009 would otherwise have its numbers accepted to 900 %. Measured on bakir_times: 1.6e-7 at
+# tolerance 1e-6, 3e-2 at 9e-3 (not certifiable, and said so); j1 1.3e-8 even at 9e-3.
 AGREEMENT_PER_TOLERANCE = 1e3
 AGREEMENT_FLOOR = 1e-8
+AGREEMENT_CAP = 1e-5
 
 
 def agreement_tolerance(problem) -> float:
-    return max(AGREEMENT_FLOOR, AGREEMENT_PER_TOLERANCE * problem.solver.tolerance)
+    return min(AGREEMENT_CAP, max(AGREEMENT_FLOOR, AGREEMENT_PER_TOLERANCE * problem.solver.tolerance))
 
 
 class Samples:
@@ -82,14 +86,17 @@ def compare_trajectory(samples: Samples, trajectory: dict, tolerance: float) -> 
             continue
         both = samples.column(name)
         stored = np.asarray(column, float)
-        scale = max(float(np.max(np.abs(both))), np.finfo(float).tiny)
+        # an absolute floor as for the other numbers: a column that is 0 in the FMU and 1e-22 on
+        # the symbolic path (MF with F = 0, CN with amplitudes 0) agrees
+        scale = max(1.0, float(np.max(np.abs(both))))
         residual = np.min(np.abs(both - stored[:, None]), axis=1) / scale
         k = int(np.argmax(residual))
         if residual[k] > worst[0] or not worst[1]:
             worst = (float(residual[k]), name, k)
     value, name, k = worst
-    return condition("trajectory reproduced", f"max over columns and samples of |stored - recomputed| / max |column| "
-                     f"(worst: {name} at t = {samples.times[k]:.6g} s)", value, tolerance, "relative")
+    return condition("trajectory reproduced", f"max over columns and samples of |stored - recomputed| / "
+                     f"max(1, max |column|) (worst: {name} at t = {samples.times[k]:.6g} s)", value, tolerance,
+                     "relative")
 
 
 def compare_final_state(sm: SymbolicModel, final: np.ndarray, stored: dict, tolerance: float, source: str) -> dict:
@@ -123,6 +130,17 @@ def _compare_numbers(stored, recomputed, where: str, source: str) -> list[tuple[
     return [(_relative(stored, recomputed), where)]
 
 
+def _with_stored_ratios(replayed: dict, stored) -> dict:
+    """a, b, c as replayed; their ratios from the stored a, b, c (themselves compared with the
+    replay): a ratio by b = 0 is ill-conditioned (the FMU gives b = 0 exactly with F = 0, CVODES
+    -1.4e-22, so a/b is null against -2e25)."""
+    parts = [stored.get(k) if isinstance(stored, dict) else None for k in ("a", "b", "c")]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in parts):
+        return replayed
+    ratios = {k: v for k, v in effort_metrics(*map(float, parts)).items() if k not in ("a", "b", "c")}
+    return {**replayed, **ratios}
+
+
 def replay_effort(sm: SymbolicModel, problem: EffortProblem, data: dict, u: np.ndarray, source: str) -> list[dict]:
     tolerance = agreement_tolerance(problem)
     ig = effort_integrators(sm, problem)
@@ -138,9 +156,11 @@ def replay_effort(sm: SymbolicModel, problem: EffortProblem, data: dict, u: np.n
                   compare_trajectory(samples, data["trajectory"], tolerance)]
     if "metrics" in data:
         x = dict(zip(sm.states, final))
-        metrics = effort_metrics(x["a"], x["b"], x["c"])
+        metrics = _with_stored_ratios(effort_metrics(x["a"], x["b"], x["c"]), data["metrics"])
         trajectory = {"time": samples.times, **{n: samples.column(n)[:, 1] for n in ("MA", "MF")}}
-        metrics["trapezoid"] = trapezoid_metrics(trajectory, edges, u)
+        metrics["trapezoid"] = _with_stored_ratios(trapezoid_metrics(trajectory, edges, u),
+                                                   data["metrics"].get("trapezoid") if isinstance(data["metrics"], dict)
+                                                   else None)
         pairs = _compare_numbers(data["metrics"], metrics, "metrics", source)
         value, key = max(pairs)
         conditions.append(condition("metrics reproduced", f"max |stored - recomputed| / max(1, |recomputed|) "
