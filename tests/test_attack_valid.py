@@ -116,3 +116,38 @@ def test_the_only_feasible_train_certifies(tmp_path, fmu_dir, capsys):
     assert (solved, checked) == (0, 0), printed
     kkt = data["certificate"]["kkt"]
     assert len(kkt["active_gaps"]) == 40 and min(kkt["multipliers"]) >= 0
+
+
+BOUNDS_FIX_THE_EFFORT = """
+[model]
+name = "ThreeCompartment"
+[horizon]
+t_final = 10.0
+[control]
+intervals = 20
+lower = 1.0
+upper = 1.0   # B is fixed by its bounds: nothing to optimize
+[objective]
+weights = { MA = 1.0, MF = 1.0, B2 = 1.0 }
+"""
+
+
+def test_bounds_that_fix_the_effort_evaluate_it_and_certify(tmp_path, fmu_dir, capsys):
+    # L-BFGS-B with every variable fixed returns no status: AttributeError after the set-up.
+    # Both bounds active on every interval: no feasible direction, so the condition holds.
+    import numpy as np
+    from reference_models import three_compartment
+
+    solved, checked, data, printed = solve_and_check(BOUNDS_FIX_THE_EFFORT, tmp_path, fmu_dir, capsys)
+    assert (solved, checked) == (0, 0), printed
+    assert data["status"] == "evaluated" and data["control"]["value"] == [1.0] * 20
+    MA, MF, a, b, c, c2 = three_compartment([(0.0, 1.0)], 10.0, np.array([10.0]))[-1]
+    assert abs(data["objective"] - (a - b - c2)) <= 1e-8 * abs(a - b - c2)  # FMU agrees to ~1e-10
+
+
+def test_a_control_named_twice_is_refused(tmp_path, fmu_dir, capsys):
+    problem = tmp_path / "problem.toml"
+    problem.write_text(FORTY_PULSES_AT_MIN_INTERVAL.replace('["times"]', '["times", "times"]'), encoding="utf-8")
+    assert main(["--fmu-dir", str(fmu_dir), "solve", str(problem), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "[pulses] optimize" in err[0] and "at most once" in err[0], err

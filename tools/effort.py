@@ -53,14 +53,20 @@ def solve_effort(problem: EffortProblem, fmu_path, monitor: Monitor | None = Non
         history: list[float] = []
         evidence = None
         info = {"method": "evaluation", "iterations": 0}
-        if control is not None or problem.fixed is not None:
-            u = np.full(problem.intervals, problem.fixed) if control is None else np.asarray(control, float)
+        pinned = problem.lower if problem.lower is not None and problem.lower == problem.upper else None
+        if control is not None or problem.fixed is not None or pinned is not None:
+            constant = problem.fixed if problem.fixed is not None else pinned
+            u = np.full(problem.intervals, constant) if control is None else np.asarray(control, float)
             if u.shape != (problem.intervals,):
                 raise ValueError(f"the control has {u.size} values, the problem {problem.intervals} intervals")
             value = shooting.objective(u)
             status = "evaluated"
-            message = (f"constant effort B = {problem.fixed:g} 1/s, no optimization" if control is None
-                       else "the given control, evaluated without optimization")
+            if control is not None:
+                message = "the given control, evaluated without optimization"
+            elif problem.fixed is not None:
+                message = f"constant effort B = {problem.fixed:g} 1/s, no optimization"
+            else:  # L-BFGS-B has nothing to move (and returns no status then)
+                message = f"lower = upper = {pinned:g} 1/s fixes B: nothing to optimize, evaluated"
         else:
             evidence = _probe_unbounded(shooting, problem) if problem.lower is None else None
             if evidence and evidence["unbounded"]:

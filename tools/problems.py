@@ -385,6 +385,8 @@ def _pulses(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
     for item in optimize:
         if item not in PULSE_CONTROLS:
             pulses.fail("optimize", f"expected a list of \"times\" and/or \"amplitudes\", got {shown(item)}")
+    if len(set(optimize)) < len(optimize):
+        pulses.fail("optimize", f"expected each of \"times\" and \"amplitudes\" at most once, got {shown(optimize)}")
     if count * min_interval > t_final + 1e-12:
         pulses.fail("count", f"infeasible: {count} pulses at least {min_interval} s apart (also before the end) "
                              f"need {count * min_interval:.6g} s > t_final = {t_final} s")

@@ -86,6 +86,7 @@ def effort_residuals(problem: EffortProblem, u: np.ndarray, g: np.ndarray, edges
     residual = np.abs(mean)
     residual[at_lower] = np.maximum(0.0, mean[at_lower])  # only g > 0 (raise B) would improve J
     residual[at_upper] = np.maximum(0.0, -mean[at_upper])
+    residual[at_lower & at_upper] = 0.0  # lower = upper: no feasible direction to improve J
     return residual
 
 
