@@ -13,7 +13,7 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.logging import addLoggerProxy
 from fmpy.fmi2 import calloc, free
 
-__all__ = ["Harness", "FMICallException", "unzip"]
+__all__ = ["Harness", "FMICallException", "expect_error", "unzip"]
 
 _UNZIPPED: dict[Path, Path] = {}
 
@@ -111,3 +111,16 @@ class Harness:
 
     def free(self):
         self.fmu.freeInstance()
+
+
+def expect_error(h: "Harness", call, *words: str) -> str:
+    """The FMU refuses `call` with status error or worse, and its logged message has `words`."""
+    import pytest
+
+    with pytest.raises(FMICallException) as info:
+        call()
+    assert info.value.status >= 3
+    message = h.last_error()
+    for word in words:
+        assert word in message, f"{word!r} not in {message!r}"
+    return message

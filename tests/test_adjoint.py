@@ -156,7 +156,8 @@ def test_non_finite_numbers_and_non_json_exit_2(thesis_run, tmp_path, fmu_dir):
     path = tmp_path / "nan.json"
     path.write_text(json.dumps(data))  # Python writes NaN, which JSON readers may accept
     done = _check(path, fmu_dir)
-    assert done.returncode == 2 and "objective: expected a finite number" in done.stderr
+    # refused while parsing, wherever a NaN stands (history too, which nothing else reads)
+    assert done.returncode == 2 and "NaN is not a JSON number" in done.stderr and str(path) in done.stderr
     path.write_text("{ not json")
     done = _check(path, fmu_dir)
     assert done.returncode == 2 and "not valid JSON (line 1" in done.stderr

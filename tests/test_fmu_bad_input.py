@@ -6,17 +6,8 @@ import math
 
 import pytest
 
-from fmi_harness import FMICallException, Harness
+from fmi_harness import FMICallException, Harness, expect_error
 
-
-def expect_error(h: Harness, call, *words: str):
-    with pytest.raises(FMICallException) as info:
-        call()
-    assert info.value.status >= 3
-    message = h.last_error()
-    for word in words:
-        assert word in message, f"{word!r} not in {message!r}"
-    return message
 
 
 @pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])

@@ -10,20 +10,11 @@ import pytest
 from fmpy import read_model_description
 
 import reference_models as ref
-from fmi_harness import FMICallException, Harness, unzip
+from fmi_harness import Harness, expect_error, unzip
 from fmu_build.units import parse_unit
 
 VERSIONS = pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
 
-
-def expect_error(h: Harness, call, *words: str) -> str:
-    with pytest.raises(FMICallException) as info:
-        call()
-    assert info.value.status >= 3
-    message = h.last_error()
-    for word in words:
-        assert word in message, f"{word!r} not in {message!r}"
-    return message
 
 
 def set_integer(h: Harness, name: str, value: int):

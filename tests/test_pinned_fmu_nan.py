@@ -8,23 +8,15 @@ import math
 
 import pytest
 
-from fmi_harness import FMICallException, Harness
+from fmi_harness import Harness, expect_error
 
-
-def refused(h: Harness, call, *words: str):
-    with pytest.raises(FMICallException) as info:
-        call()
-    assert info.value.status >= 3
-    message = h.last_error()
-    for word in words:
-        assert word in message, f"{word!r} not in {message!r}"
 
 
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("value", [math.nan, math.inf])
 def test_non_finite_fixed_parameter_before_initialization_is_refused(fmu, version, value):
     h = Harness(fmu("ThreeCompartment", version), "CS")
-    refused(h, lambda: h.set_values(["F"], [value]), "F", "not finite")
+    expect_error(h, lambda: h.set_values(["F"], [value]), "F", "not finite")
     h.free()
 
 
@@ -33,7 +25,7 @@ def test_non_finite_tunable_parameter_during_a_run_is_refused(fmu, version):
     h = Harness(fmu("DingForceFatigue", version), "CS")
     h.init(stop=0.4)
     h.step(0.0, 0.1)
-    refused(h, lambda: h.set_values(["t_pulse[6]"], [math.nan]), "t_pulse[6]", "not finite")
+    expect_error(h, lambda: h.set_values(["t_pulse[6]"], [math.nan]), "t_pulse[6]", "not finite")
     h.free()
 
 
@@ -42,7 +34,7 @@ def test_non_finite_tunable_parameter_during_a_run_is_refused(fmu, version):
 def test_non_finite_input_of_a_model_exchange_instance_is_refused(fmu, version, value):
     h = Harness(fmu("ThreeCompartment", version), "ME")
     h.init(stop=30.0)
-    refused(h, lambda: h.set_values(["B"], [value]), "B", "not finite")
+    expect_error(h, lambda: h.set_values(["B"], [value]), "B", "not finite")
     h.free()
 
 
@@ -50,12 +42,12 @@ def test_non_finite_states_and_time_of_a_model_exchange_instance_are_refused(fmu
     h = Harness(fmu("ThreeCompartment", 2), "ME")
     h.init(stop=30.0)
     h.fmu.enterContinuousTimeMode()
-    refused(h, lambda: h.fmu.setTime(math.nan), "SetTime", "not finite")
+    expect_error(h, lambda: h.fmu.setTime(math.nan), "SetTime", "not finite")
     h.free()
     h = Harness(fmu("ThreeCompartment", 2), "ME")
     h.init(stop=30.0)
     h.fmu.enterContinuousTimeMode()
     count = len(h.md.derivatives)
     states = (ctypes.c_double * count)(math.nan, *[0.0] * (count - 1))
-    refused(h, lambda: h.fmu.setContinuousStates(states, count), "SetContinuousStates", "not finite")
+    expect_error(h, lambda: h.fmu.setContinuousStates(states, count), "SetContinuousStates", "not finite")
     h.free()
