@@ -110,7 +110,8 @@ def tooltip(field: Field, model: str) -> str:
     return "<br>".join(lines)
 
 
-def _walk(doc: dict, path: tuple):
+def value_at(doc: dict, path: tuple):
+    """The entry of a problem document at `path`, None where it is absent."""
     for key in path:
         if not isinstance(doc, dict) or key not in doc:
             return None
@@ -134,7 +135,7 @@ def placeholder(field: Field, model: str) -> str:
     """The text an empty field shows: the default the problem reader puts there."""
     if field.empty:
         return field.empty
-    value = _walk(_default_document(model), field.path)
+    value = value_at(_default_document(model), field.path)
     if value is None:
         return ""
     return f"default {value:g}" if isinstance(value, (int, float)) else f"default {value}"

@@ -12,7 +12,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QFormLayout, QGroupBox, QHB
 
 from tools.problems import EFFORT_MODEL, PULSE_MODEL, Problem, ProblemError, problem_from_dict, problem_to_dict
 
-from .field_docs import BAKIR, THESIS, Field, placeholder, tooltip, unit
+from .field_docs import BAKIR, THESIS, Field, placeholder, tooltip, unit, value_at
 from .theme import INVALID_FIELD, text_color
 
 NAME = "the problem's name in the run list, the reports and the result file"
@@ -55,14 +55,6 @@ PULSE_FIELDS = [
     Field(("solver", "tolerance"), "integrator tolerance", "optional number", unit="", bounds="> 0",
           source="relative tolerance of the FMU's integrator"),
 ]
-
-
-def _get(doc: dict, path: tuple):
-    for key in path:
-        if not isinstance(doc, dict) or key not in doc:
-            return None
-        doc = doc[key]
-    return doc
 
 
 def _set(doc: dict, path: tuple, value):
@@ -136,7 +128,7 @@ class FieldsPanel(QWidget):
         for field in self.fields:
             edit = self.edits[field.path]
             edit.blockSignals(True)
-            edit.setText(_format(_get(doc, field.path)))
+            edit.setText(_format(value_at(doc, field.path)))
             edit.blockSignals(False)
 
     def read(self, doc: dict) -> list[str]:
