@@ -51,3 +51,22 @@ def bakir_run(fmu_dir, tmp_path_factory):
     from tools.reproduce import reproduce_bakir
 
     return reproduce_bakir(tmp_path_factory.mktemp("bakir"), fmu_dir)
+
+
+def ctrl_c_after_first_problem(*args: str) -> tuple[int, str, str]:
+    """Run `fatigue-opt ARGS` (a thesis reproduction) and send SIGINT once its first problem,
+    J1, is reported finished, as a user's Ctrl-C would; (exit code, stdout, stderr)."""
+    import signal
+    import subprocess
+    import time
+
+    process = subprocess.Popen([sys.executable, "-m", "tools.cli", *args], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    for line in process.stdout:
+        if line.startswith("[1/11] J1: J ="):
+            break
+        assert time.monotonic() < deadline
+    process.send_signal(signal.SIGINT)
+    rest, err = process.communicate(timeout=120)
+    return process.returncode, rest, err

@@ -2,13 +2,12 @@
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
+from conftest import ctrl_c_after_first_problem
 from tools import paths
 from tools.published import THESIS_TABLE
 
@@ -75,16 +74,9 @@ def test_reproduce_bakir_simulates_the_published_trains(bakir_run):
 
 
 def test_ctrl_c_stops_cleanly_and_keeps_what_was_finished(fmu_dir, tmp_path):
-    process = subprocess.Popen([*CLI, "--fmu-dir", str(fmu_dir), "reproduce", "thesis", "--out", str(tmp_path)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    for line in process.stdout:
-        if line.startswith("[1/11] J1: J ="):
-            break
-        assert time.monotonic() < deadline
-    process.send_signal(signal.SIGINT)
-    out, err = process.communicate(timeout=120)
-    assert process.returncode == 130, err
+    code, out, err = ctrl_c_after_first_problem("--fmu-dir", str(fmu_dir), "reproduce", "thesis", "--out",
+                                                str(tmp_path))
+    assert code == 130, err
     summary = (tmp_path / "thesis_summary.md").read_text()
     assert "Interrupted" in summary and "| J1 |" in summary
     assert json.loads((tmp_path / "j1" / "result.json").read_text())["status"] == "converged"

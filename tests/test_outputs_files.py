@@ -285,11 +285,8 @@ def test_ctrl_c_in_a_second_reproduction_keeps_the_complete_one(fmu_dir, thesis_
     """The case as a user meets it: a complete thesis reproduction with its report, then a
     second `fatigue-opt reproduce thesis` into it, stopped by Ctrl-C after its first problem."""
     import shutil
-    import signal
-    import subprocess
-    import sys
-    import time
 
+    from conftest import ctrl_c_after_first_problem
     from tools.report import write_reproduction_report
 
     out = tmp_path / "thesis"
@@ -297,17 +294,9 @@ def test_ctrl_c_in_a_second_reproduction_keeps_the_complete_one(fmu_dir, thesis_
     write_reproduction_report(thesis_run, out / "thesis.pdf")
     before = snapshot(out)
     assert len(json.loads(before["thesis_summary.json"])["rows"]) == 11
-    process = subprocess.Popen([sys.executable, "-m", "tools.cli", "--fmu-dir", str(fmu_dir), "reproduce", "thesis",
-                                "--out", str(out), "--report", str(out / "thesis.pdf")],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    for line in process.stdout:
-        if line.startswith("[1/11] J1: J ="):
-            break
-        assert time.monotonic() < deadline
-    process.send_signal(signal.SIGINT)
-    rest, err = process.communicate(timeout=120)
-    assert process.returncode == EXIT_INTERRUPTED, err
+    code, rest, err = ctrl_c_after_first_problem("--fmu-dir", str(fmu_dir), "reproduce", "thesis", "--out", str(out),
+                                                 "--report", str(out / "thesis.pdf"))
+    assert code == EXIT_INTERRUPTED, err
     assert snapshot(out) == before
     assert "Traceback" not in err and f"interrupted: {out} keeps its earlier reproduction" in rest
 
