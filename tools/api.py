@@ -57,7 +57,7 @@ def solve_and_certify(problem: Problem, fmu_dir: Path | None = None, monitor: Mo
 def baseline_strategy(problem: Problem):
     """What the seeds compare with: a constant effort of 10 1/s, or the initial train of
     Bakir et al. (evenly spread pulses for other trains), all amplitudes 1."""
-    from .problems import PulseProblem
+    from .problems import GAP_TOLERANCE, PulseProblem
     from .published import BAKIR_TRAINS, THESIS_BASELINE_EFFORT
 
     if isinstance(problem, EffortProblem):
@@ -68,7 +68,7 @@ def baseline_strategy(problem: Problem):
     assert isinstance(problem, PulseProblem)
     initial = BAKIR_TRAINS["initial"][0]
     gaps = np.diff(np.append(initial, problem.t_final))
-    if problem.count == len(initial) and gaps.min() >= problem.min_interval - 1e-12 and initial[-1] < problem.t_final:
+    if problem.count == len(initial) and gaps.min() >= problem.min_interval - GAP_TOLERANCE and initial[-1] < problem.t_final:
         return "initial train of Bakir et al.", (list(initial), [1.0] * problem.count)
     return "evenly spread train", ([problem.t_final * i / problem.count for i in range(problem.count)],
                                    [1.0] * problem.count)

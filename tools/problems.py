@@ -40,6 +40,7 @@ MAX_STARTS = 1_000
 MAX_ITERATIONS = 1_000_000
 MAX_SHOWN = 60  # characters of a value quoted in an error
 MAX_MESSAGE = 400  # characters of an error message
+GAP_TOLERANCE = 1e-12  # s: a gap this close to min_interval (or a train this close to T) is feasible
 
 
 _SHORT = reprlib.Repr()
@@ -387,7 +388,7 @@ def _pulses(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
             pulses.fail("optimize", f"expected a list of \"times\" and/or \"amplitudes\", got {shown(item)}")
     if len(set(optimize)) < len(optimize):
         pulses.fail("optimize", f"expected each of \"times\" and \"amplitudes\" at most once, got {shown(optimize)}")
-    if count * min_interval > t_final + 1e-12:
+    if count * min_interval > t_final + GAP_TOLERANCE:
         pulses.fail("count", f"infeasible: {count} pulses at least {min_interval} s apart (also before the end) "
                              f"need {count * min_interval:.6g} s > t_final = {t_final} s")
     capacity, where = _capacity()
@@ -400,7 +401,7 @@ def _pulses(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
         if times[0] != 0.0:
             pulses.fail("times", f"the first pulse is at t = 0, got {shown(times[0])}")
         gaps = [b - a for a, b in zip(times, times[1:] + [t_final])]
-        if min(gaps) < min_interval - 1e-12:
+        if min(gaps) < min_interval - GAP_TOLERANCE:
             k = gaps.index(min(gaps))
             pulses.fail("times", f"pulses {k + 1} and {k + 2 if k + 1 < count else 'the end'} are {min(gaps):.6g} s "
                                  f"apart, less than min_interval = {min_interval} s")

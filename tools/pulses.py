@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .fmu_driver import FmuError, FmuFile
-from .problems import PulseProblem
+from .problems import GAP_TOLERANCE, PulseProblem
 from .progress import Monitor
 from .solution import Solution
 
@@ -32,7 +32,6 @@ AMPLITUDE_STEP = 1e-6  # finite-difference step of an amplitude
 # Shortest communication step asked of the FMU, relative to max(1, T): ten times the FMU's
 # drift tolerance (1e-9), below which two communication points count as one.
 STEP_RESOLUTION = 1e-8
-FEASIBILITY_TOLERANCE = 1e-12  # s: gaps this close to min_interval count as feasible (as in problems)
 REPAIR_LIMIT = 1e-6  # s per s of max(1, T): SLSQP's final train is moved onto the constraints by at most this
 
 
@@ -270,10 +269,10 @@ def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor
             # SLSQP may overshoot a bound by rounding
             _, times, amps = in_time_order(times, np.clip(amps, 0.0, 1.0))
             shortfall = _shortfall(problem, times)
-            if FEASIBILITY_TOLERANCE < shortfall <= REPAIR_LIMIT * max(1.0, T):
+            if GAP_TOLERANCE < shortfall <= REPAIR_LIMIT * max(1.0, T):
                 times = _onto_constraints(problem, times)  # SLSQP meets constraints only to its tolerance
                 shortfall = _shortfall(problem, times)
-            if shortfall > FEASIBILITY_TOLERANCE:
+            if shortfall > GAP_TOLERANCE:
                 failures.append(f"start {index + 1}: SLSQP ended on an infeasible train (a gap {shortfall:.3g} s "
                                 f"below min_interval): {result.message}")
                 continue
