@@ -60,10 +60,9 @@ def effort_costate(sm: SymbolicModel, problem: EffortProblem, u: np.ndarray, ig:
     lam = np.zeros((n + 1, nx))
     lam[n] = weights  # transversality: lambda(T) = grad phi
     g = np.zeros(n)
-    H = np.zeros((n, 2))  # min and max of H on each interval
-    dH = np.zeros(n)  # max |dH/dB| on each interval
+    points = []  # (interval, t, x, lambda) where H and dH/dB are evaluated: the backward grid
     for k in range(n - 1, -1, -1):
-        costate, values, slopes = lam[k + 1], [], []
+        costate = lam[k + 1]
         piece_edges, states = pieces[k]
         for j in range(len(piece_edges) - 2, -1, -1):
             a, h = piece_edges[j], piece_edges[j + 1] - piece_edges[j]
@@ -71,13 +70,21 @@ def effort_costate(sm: SymbolicModel, problem: EffortProblem, u: np.ndarray, ig:
                                        p=segment_params(a, h, u[k], p, r))["xf"])
             costate = out[nx:2 * nx, -1]
             g[k] += out[2 * nx, -1]  # the input is the first entry of theta
-            for column, sigma in enumerate(ig.grid):
-                args = (a + (1 - sigma) * h, out[:nx, column], out[nx:2 * nx, column], u[k], p, r)
-                values.append(float(ig.hamiltonian(*args)))
-                slopes.append(abs(float(ig.dH_du(*args))))
+            points += [(k, a + (1 - sigma) * h, out[:nx, c], out[nx:2 * nx, c]) for c, sigma in enumerate(ig.grid)]
         lam[k] = costate
-        H[k] = min(values), max(values)
-        dH[k] = max(slopes)
+    # H and dH/dB at all points in one mapped call each
+    interval = np.array([q[0] for q in points])
+    args = (np.array([q[1] for q in points])[None, :], np.array([q[2] for q in points]).T,
+            np.array([q[3] for q in points]).T, np.atleast_2d(u[interval]), np.zeros((0, len(points))),
+            np.tile(r[:, None], (1, len(points))))
+    values = np.array(ig.hamiltonian.map(len(points))(*args)).ravel()
+    slopes = np.abs(np.array(ig.dH_du.map(len(points))(*args))).reshape(len(points), -1).max(axis=1)
+    H = np.zeros((n, 2))  # min and max of H on each interval
+    dH = np.zeros(n)  # max |dH/dB| on each interval
+    for k in range(n):
+        on = interval == k
+        H[k] = values[on].min(), values[on].max()
+        dH[k] = slopes[on].max()
     return {"x": x, "lam": lam, "g": g, "H": H, "dH": dH, "J": float(weights @ x[n]), "edges": edges}
 
 

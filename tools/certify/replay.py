@@ -32,30 +32,41 @@ def agreement_tolerance(problem) -> float:
 
 class Samples:
     """The state at given times, with every variable's value on both sides of each sample
-    (inputs and relations change at interval edges and pulses; stored values may show either)."""
+    (inputs and relations change at interval edges and pulses; stored values may show either).
+
+    A sample at s belongs to the segment [e_k, e_k+1] with e_k < s <= e_k+1 (the first segment
+    also holds s = e_0); each segment is one CVODES run from its start with the segment's samples
+    as output points, so the integrator is not restarted at every sample."""
 
     def __init__(self, sm: SymbolicModel, ig: Integrators, x0, edges, segment_args, times, left_args):
         self.sm, self.ig = sm, ig
         edges = np.asarray(edges, float)
         times = np.asarray(times, float)
-        x, t, k = np.asarray(x0, float), float(edges[0]), 0
         last = len(edges) - 2
+        segment = np.minimum(np.searchsorted(edges[1:-1], times, side="left"), last)
         self.x = np.zeros((len(times), sm.x.numel()))
+        x = np.asarray(x0, float)
+        for k in range(last + 1):
+            rows = np.flatnonzero(segment == k)
+            a, h = edges[k], edges[k + 1] - edges[k]
+            offsets = times[rows] - a
+            later = offsets > 0
+            self.x[rows[~later]] = x  # at the segment's start (t = e_0, or times before it)
+            if h <= 0 and not later.any():
+                continue
+            span = max(h, float(offsets.max(initial=0.0)))
+            grid = np.unique(np.append(offsets[later], h)) / span
+            states = self.ig.along(x, a, span, grid, *segment_args(k))
+            self.x[rows[later]] = states[np.searchsorted(grid, offsets[later] / span)]
+            x = states[np.searchsorted(grid, h / span)]
         self.sides = []
-        for row, s in enumerate(times):
-            while k < last and s > edges[k + 1]:
-                x, t = self._advance(x, t, edges[k + 1], segment_args(k)), edges[k + 1]
-                k += 1
-            x, t = self._advance(x, t, s, segment_args(k)), s
-            self.x[row] = x
+        for s, k in zip(times, segment):
             right = segment_args(k + 1) if k < last and s == edges[k + 1] else segment_args(k)
             left = segment_args(k) if s > edges[k] else (left_args if k == 0 else segment_args(k - 1))
             self.sides.append((left, right))
         self.times = times
         self.final = x
-
-    def _advance(self, x, t, target, args):
-        return x if target <= t else self.ig.step(x, t, target - t, *args)
+        self._algebraics: list[np.ndarray] | None = None
 
     def column(self, name: str) -> np.ndarray:
         """Samples of `name`: shape (samples, 2), the left and right values."""
@@ -63,16 +74,25 @@ class Samples:
         if name in sm.states:
             value = self.x[:, sm.states.index(name)]
             return np.stack([value, value], axis=1)
-        out = np.zeros((len(self.times), 2))
-        for row, (t, x, sides) in enumerate(zip(self.times, self.x, self.sides)):
-            for side, (u, p, r) in enumerate(sides):
-                if name in sm.inputs:
-                    out[row, side] = np.atleast_1d(u)[sm.inputs.index(name)]
-                elif name in sm.algebraics:
-                    out[row, side] = float(self.ig.algebraics(t, x, u, p, r)[sm.algebraics.index(name)])
-                else:
-                    raise CertificateError(f"the trajectory column {name!r} is not a variable of {sm.name}")
-        return out
+        if name in sm.inputs:
+            i = sm.inputs.index(name)
+            return np.array([[np.atleast_1d(u)[i] for u, _, _ in sides] for sides in self.sides], float)
+        if name in sm.algebraics:
+            i = sm.algebraics.index(name)
+            return np.stack([side[:, i] for side in self.algebraics()], axis=1)
+        raise CertificateError(f"the trajectory column {name!r} is not a variable of {sm.name}")
+
+    def algebraics(self) -> list[np.ndarray]:
+        """The algebraic variables at every sample, left and right: one mapped call per side."""
+        if self._algebraics is None:
+            n = len(self.times)
+            f = self.ig.algebraics.map(n)
+            self._algebraics = []
+            for side in (0, 1):
+                u, p, r = (np.array([np.atleast_1d(np.asarray(sides[side][j], float)) for sides in self.sides]).T
+                           .reshape(-1, n) for j in range(3))
+                self._algebraics.append(np.array(f(self.times[None, :], self.x.T, u, p, r)).T.reshape(n, -1))
+        return self._algebraics
 
 
 def _relative(stored, replayed) -> float:

@@ -95,8 +95,9 @@ class Integrators:
         params = ca.vertcat(t0, h, sm.u, pf, sm.r)
         lam = ca.SX.sym("lam", nx)
         f_fwd = ca.substitute(f, sm.t, t0 + s * h)
-        self.forward = ca.integrator("forward", "cvodes", {"x": sm.x, "t": s, "p": params, "ode": h * f_fwd}, 0.0,
-                                     1.0, INTEGRATOR)
+        self._forward_dae = {"x": sm.x, "t": s, "p": params, "ode": h * f_fwd}
+        self.forward = ca.integrator("forward", "cvodes", self._forward_dae, 0.0, 1.0, INTEGRATOR)
+        self._on_grid: dict[tuple, ca.Function] = {}
         # a tracked state (a tracking term): the running reward L = -w (x_k - c0 - c1 t)^2, with
         # (w, c0, c1) given per segment after the other parameters; its integral a last state
         cost = ca.SX.sym("cost", 3 if tracked else 0)
@@ -132,6 +133,16 @@ class Integrators:
 
     def step(self, x0, t0: float, h: float, u, p, r) -> np.ndarray:
         return np.array(self.forward(x0=x0, p=segment_params(t0, h, u, p, r))["xf"]).ravel()
+
+    def along(self, x0, t0: float, h: float, grid, u, p, r) -> np.ndarray:
+        """The state at t0 + h * grid (increasing, > 0): one CVODES run with output points, shape
+        (len(grid), nx). Grids are kept by their values rounded to 1e-12 (a sample moved by 1e-12 h
+        changes the state by |f| 1e-12 h, far below any agreement tolerance)."""
+        key = tuple(np.round(np.asarray(grid, float), 12))
+        if key not in self._on_grid:
+            self._on_grid[key] = ca.integrator("forward_grid", "cvodes", self._forward_dae, 0.0, list(key), INTEGRATOR)
+        out = self._on_grid[key](x0=x0, p=segment_params(t0, h, u, p, r))["xf"]
+        return np.array(out).T
 
     def pieces(self, x_a, a: float, b: float, u, p, r) -> tuple[np.ndarray, list[np.ndarray]]:
         """Checkpoints of the state over [a, b]: edges of pieces no stiffer than
