@@ -11,14 +11,16 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable
 
+from typing import TYPE_CHECKING
+
 from fatigue_opt.build import __version__
-from fatigue_opt.build.codegen import write_sources
-from fatigue_opt.build.explicit import ExplicitModel, make_explicit
-from fatigue_opt.build.frontend import flatten_model, load_package
-from fatigue_opt.build.layout import Layout, instantiation_token, make_layout
-from fatigue_opt.build.model_description import (default_tolerance, fmi2_model_description, fmi3_build_description,
-                                fmi3_model_description)
-from fatigue_opt.build.package import compile_library, compiler, platform_directory, write_zip
+
+if TYPE_CHECKING:
+    from fatigue_opt.build.explicit import ExplicitModel
+    from fatigue_opt.build.layout import Layout
+
+# The compiler (pymoca, CasADi, scipy.sparse: about 0.6 s of imports) is imported where a build
+# happens: every `fatigue-opt solve` asks build_package whether the FMUs are up to date.
 
 VERSIONS = (2, 3)
 _TOKEN_PLACEHOLDER = "@INSTANTIATION_TOKEN@"
@@ -55,6 +57,12 @@ def build_date() -> str:
 
 
 def build_fmu(model: ExplicitModel, identifier: str, version: int, out_dir: Path) -> BuiltFmu:
+    from fatigue_opt.build.codegen import write_sources
+    from fatigue_opt.build.layout import instantiation_token, make_layout
+    from fatigue_opt.build.model_description import (default_tolerance, fmi2_model_description,
+                                                     fmi3_build_description, fmi3_model_description)
+    from fatigue_opt.build.package import compile_library, platform_directory, write_zip
+
     layout = make_layout(model, identifier)
     tolerance = default_tolerance(layout)
     date = build_date()
@@ -129,6 +137,10 @@ def build_package(modelica_dir: Path, out_dir: Path, progress: Callable[[str], N
         if recorded.get("digest") == digest and previous and all(b.path.is_file() for b in previous):
             progress(f"FMUs up to date in {out_dir}")
             return previous
+    from fatigue_opt.build.explicit import make_explicit
+    from fatigue_opt.build.frontend import flatten_model, load_package
+    from fatigue_opt.build.package import compiler
+
     compiler()  # no C compiler: say so in one line before the parse, not after it
     package = load_package(Path(modelica_dir))
     ids = identifiers(package.models)
