@@ -78,16 +78,23 @@ def command_rows(fmu_dir):
                                   ("bakir_times", "SLSQP, Python RHS, FD",
                                    lambda: slsqp_python(load_problem(paths.PROBLEMS / "bakir_times.toml").start_times()))):
         with tempfile.TemporaryDirectory() as out:
-            def run():
-                started = time.perf_counter()
-                subprocess.run([str(exe), "--fmu-dir", str(fmu_dir), "solve", str(paths.PROBLEMS / f"{name}.toml"),
-                                "--out", out], check=True, capture_output=True)
-                return time.perf_counter() - started, None
-            t_command, _ = _median(run)
+            t_command, _ = _median(lambda: (_wall([str(exe), "--fmu-dir", str(fmu_dir), "solve",
+                                                    str(paths.PROBLEMS / f"{name}.toml"), "--out", out]), None))
         t_peer, result = _median(lambda: ((r := peer())["time"], r))
         rows.append((f"`fatigue-opt solve {name}.toml`", None, t_command, peer_name, result.get("J", result.get("F")),
                      t_peer))
+    # the floor of any such command: the interpreter and the libraries a solve and its certificate
+    # need (the optimizer scipy.optimize, the FMU loader fmpy, the certificate's CasADi)
+    t_floor, _ = _median(lambda: (_wall([sys.executable, "-c", "import numpy, scipy.optimize, fmpy, casadi"]), None))
+    rows.append(("floor: `python -c 'import numpy, scipy.optimize, fmpy, casadi'`", None, t_floor, rows[0][3],
+                 None, rows[0][5]))
     return rows
+
+
+def _wall(command) -> float:
+    started = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True)
+    return time.perf_counter() - started
 
 
 def limit_row(fmu_dir):
