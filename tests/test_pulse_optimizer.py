@@ -52,3 +52,42 @@ def test_multistart_is_deterministic_and_reports_every_start(fmu_dir):
     first, second = solve(problem, fmu_dir), solve(problem, fmu_dir)
     assert first.pulses == second.pulses and first.objective == second.objective
     assert len(first.solver["start_objectives"]) == problem.solver.starts
+
+
+def _solve_on(processes: int, problem, fmu_dir, monkeypatch, monitor=None):
+    from fatigue_opt.solvers import pulses
+
+    monkeypatch.setattr(pulses, "start_workers", lambda starts: min(starts, processes))
+    return solve(problem, fmu_dir, monitor)
+
+
+def test_the_starts_on_two_processes_give_the_train_of_one(fmu_dir, monkeypatch):
+    from fatigue_opt.progress import Monitor
+
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    heard = {1: [], 2: []}
+    one, two = (_solve_on(k, problem, fmu_dir, monkeypatch, Monitor(on_iteration=lambda i, j, k=k: heard[k].append(j)))
+                for k in (1, 2))
+    assert one.solver["start_processes"] == 1 and two.solver["start_processes"] == 2
+    # bit for bit: each start begins from the same state of the shooting, wherever it runs
+    assert one.pulses == two.pulses and one.objective == two.objective and one.history == two.history
+    for key in ("start_objectives", "iterations", "best_start", "fmu_evaluations"):
+        assert one.solver[key] == two.solver[key], key
+    # every iteration reaches the monitor (from two processes in the order they come)
+    assert heard[1] == one.history and sorted(heard[2]) == sorted(two.history)
+
+
+def test_cancel_ends_the_start_processes_and_keeps_the_finished_starts(fmu_dir, monkeypatch):
+    import multiprocessing
+
+    from fatigue_opt.progress import Monitor
+
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    monitor = Monitor(on_iteration=lambda i, j: i >= 40 and monitor.cancel())  # two starts take about 28
+    cancelled = _solve_on(2, problem, fmu_dir, monkeypatch, monitor)
+    assert cancelled.status == "cancelled"
+    assert cancelled.solver["starts_finished"] < problem.solver.starts
+    assert multiprocessing.active_children() == []
+    # what it kept is a finished start's train, simulated again to its J
+    again = solve(problem, fmu_dir, strategy=(cancelled.pulses["times"], cancelled.pulses["amplitudes"]))
+    assert again.objective == pytest.approx(cancelled.objective, rel=1e-12)

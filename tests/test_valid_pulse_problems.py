@@ -127,13 +127,12 @@ def test_a_failed_start_keeps_the_best_of_the_others(fmu_dir, monkeypatch):
     problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
     problem = replace(problem, solver=replace(problem.solver, starts=3))
     every = solve(problem, fmu_dir).solver["start_objectives"]
-    real, calls = pulses.minimize, []
+    real, second = pulses.minimize, pulses.feasible_starts(problem)[1][1:] / problem.t_final
 
-    def minimize_refused_in_start_2(*args, **kw):
-        calls.append(1)
-        if len(calls) == 2:
+    def minimize_refused_in_start_2(function, z0, *args, **kw):  # known by its start: the starts may run in processes
+        if np.array_equal(z0, second):
             raise FmuError("DingForceFatigue.fmu: a probe the FMU refused")
-        return real(*args, **kw)
+        return real(function, z0, *args, **kw)
 
     monkeypatch.setattr(pulses, "minimize", minimize_refused_in_start_2)
     solution = solve(problem, fmu_dir)

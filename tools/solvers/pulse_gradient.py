@@ -134,6 +134,10 @@ class PulseAdjoint:
             raise ValueError(f"the FMU's states {states} are not those of the Modelica model {self.model.states}")
         self.weights = np.asarray(weights, float)
         self.state_refs = cs.refs(states)
+        self.reset()
+
+    def reset(self):
+        """Forget the panels seen so far: a run from here does not depend on the runs before it."""
         self.longest = self.T / 8  # longest panel, shortened to PANEL_STIFFNESS / rho as rho is seen
 
     def gradients(self, parameters: dict, columns: np.ndarray) -> tuple[float, np.ndarray]:

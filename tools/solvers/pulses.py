@@ -17,6 +17,8 @@ today, and with them their optima.)
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from scipy.optimize import minimize
 
@@ -339,81 +341,42 @@ ONE_PULSE = "one pulse sits at t_1 = 0, it has no time to optimize"
 def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor, history: list[float]):
     """SLSQP from each start; a start that fails (the FMU refuses a probe, or SLSQP ends on an
     infeasible train) is recorded and the best of the others is kept. The optimizer sees each
-    free quantity scaled to [0, 1] by its bounds (amplitudes as they are)."""
-    n, T = problem.count, problem.t_final
+    free quantity scaled to [0, 1] by its bounds (amplitudes as they are). Each start begins
+    from the same state of the shooting (its adjoint's panels reset), so it gives the same
+    train whether the starts run one after the other or on several cores (start_workers)."""
     opt_t, free = free_controls(problem)
     values0 = shooting.values()
-    ranges = {name: problem.quantity_bounds(shooting.pulse.quantities[name]) for name in free}
     starts = feasible_starts(problem) if opt_t else [np.array(problem.start_times())]
-    runs, failures = [], []
-    iteration = 0
-    exact = TrainGradient(shooting)  # the adjoint's gradient (pulse_gradient)
-    for index, times0 in enumerate(starts):
-        if monitor.cancelled:
-            break
-
-        def unpack(z, times0=times0):
-            times = np.concatenate([[0.0], z[: n - 1] * T]) if opt_t else times0
-            values, at = dict(values0), n - 1 if opt_t else 0
-            for name in free:
-                low, high = ranges[name]
-                values[name] = np.clip(low + (high - low) * z[at:at + n], low, high)  # rounding stays inside
-                at += n
-            return times, values
-
-        last = {}
-
-        def negative(z):  # line searches need values only: one run each
-            last["z"], last["value"] = z.copy(), shooting.objective(*_train_of(unpack(z)))
-            return -last["value"] / scale
-
-        def negative_gradient(z):
-            times, values = unpack(z)
-            _, d_t, d_q = exact.value_and_quantity_gradients(times, values, opt_t, free)
-            parts = ([d_t * T] if opt_t else []) + [d_q[name] * (ranges[name][1] - ranges[name][0]) for name in free]
-            return -np.concatenate(parts) / scale
-
-        def callback(z):
-            nonlocal iteration
-            iteration += 1
-            same = "z" in last and np.array_equal(last["z"], z)
-            history.append(last["value"] if same else shooting.objective(*_train_of(unpack(z))))
-            monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, history[-1], "")
+    workers = start_workers(len(starts))
+    if workers > 1:
+        outcomes = _starts_in_processes(shooting, problem, starts, values0, monitor, history, workers)
+    else:
+        outcomes, iteration = [], 0
+        for index, times0 in enumerate(starts):
             if monitor.cancelled:
-                raise StopIteration
+                break
 
-        z0 = np.concatenate([times0[1:] / T] if opt_t else [np.zeros(0)])
-        z0 = np.concatenate([z0] + [(values0[name] - ranges[name][0]) / (ranges[name][1] - ranges[name][0])
-                                    for name in free])
-        constraints = [_interpulse_constraint(problem, len(z0))] if opt_t else []
-        bounds = [(0.0, 1.0)] * len(z0)
-        try:
-            scale = max(1.0, abs(shooting.objective(times0, None, values0)))
-            result = minimize(negative, z0, jac=negative_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
-                              callback=callback, options={"maxiter": problem.solver.max_iterations, "ftol": 1e-13})
-            # SLSQP may overshoot a bound by rounding
-            times, values = unpack(np.clip(result.x, 0.0, 1.0) if not opt_t else
-                                   np.concatenate([result.x[:n - 1], np.clip(result.x[n - 1:], 0.0, 1.0)]))
-            order, times, values = shooting._ordered(times, values)
-            shortfall = _shortfall(problem, times)
-            if GAP_TOLERANCE < shortfall <= REPAIR_LIMIT * max(1.0, T):
-                times = _onto_constraints(problem, times)  # SLSQP meets constraints only to its tolerance
-                shortfall = _shortfall(problem, times)
-            if shortfall > GAP_TOLERANCE:
-                failures.append(f"start {index + 1}: SLSQP ended on an infeasible train (a gap {shortfall:.3g} s "
-                                f"below min_interval): {result.message}")
-                continue
-            runs.append((shooting.objective(times, None, values), times, values, result, index))
-        except StopIteration:
-            break
-        except FmuError as exc:
-            failures.append(f"start {index + 1}: {exc}")
+            def report(value, index=index):
+                nonlocal iteration
+                iteration += 1
+                history.append(value)
+                monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
+                return not monitor.cancelled
+
+            outcome = _one_start(shooting, problem, index, times0, values0, report)
+            if outcome[0] == "stopped":
+                break
+            outcomes.append(outcome)
+    runs = [o[1] for o in outcomes if o[0] == "run"]
+    failures = [o[1] for o in outcomes if o[0] == "failure"]
     failed = {"failed_starts": failures} if failures else {}
     if not runs:
         times, values = starts[0], values0
         value = shooting.objective(times, None, values)
         if monitor.cancelled:
-            return times, values, value, "cancelled", "cancelled before the first start finished", {"method": "SLSQP"}
+            return (times, values, value, "cancelled", "cancelled before the first start finished",
+                    {"method": "SLSQP (scipy), multi-start", "starts": len(starts), "starts_finished": 0,
+                     "start_processes": workers})
         return (times, values, value, "failed", f"every start failed; the starting train is kept ({failures[0]})",
                 {"method": "SLSQP (scipy), multi-start", "starts": len(starts), "starts_finished": 0, **failed})
     value, times, values, result, index = max(runs, key=lambda r: r[0])
@@ -426,8 +389,140 @@ def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor
         message = f"{ONE_PULSE}; {', '.join(free)}: {message}"
     info = {"method": "SLSQP (scipy), multi-start", "starts": len(starts), "starts_finished": len(runs),
             "iterations": int(sum(r[3].nit for r in runs)), "best_start": index + 1,
-            "start_objectives": [r[0] for r in runs], "optimizer_message": str(result.message), **failed}
+            "start_objectives": [r[0] for r in runs], "optimizer_message": str(result.message),
+            "start_processes": workers, **failed}
     return times, values, value, status, message, info
+
+
+def _one_start(shooting: PulseShooting, problem: PulseProblem, index: int, times0, values0: dict, report) -> tuple:
+    """SLSQP from the train `times0`: ("run", (J, times, values, result, index)), ("failure",
+    message) or ("stopped",) when report(J), called at each iteration, returns False."""
+    n, T = problem.count, problem.t_final
+    opt_t, free = free_controls(problem)
+    ranges = {name: problem.quantity_bounds(shooting.pulse.quantities[name]) for name in free}
+    shooting.adjoint.reset()
+    exact = TrainGradient(shooting)  # the adjoint's gradient (pulse_gradient)
+
+    def unpack(z):
+        times = np.concatenate([[0.0], z[: n - 1] * T]) if opt_t else times0
+        values, at = dict(values0), n - 1 if opt_t else 0
+        for name in free:
+            low, high = ranges[name]
+            values[name] = np.clip(low + (high - low) * z[at:at + n], low, high)  # rounding stays inside
+            at += n
+        return times, values
+
+    last = {}
+
+    def negative(z):  # line searches need values only: one run each
+        last["z"], last["value"] = z.copy(), shooting.objective(*_train_of(unpack(z)))
+        return -last["value"] / scale
+
+    def negative_gradient(z):
+        times, values = unpack(z)
+        _, d_t, d_q = exact.value_and_quantity_gradients(times, values, opt_t, free)
+        parts = ([d_t * T] if opt_t else []) + [d_q[name] * (ranges[name][1] - ranges[name][0]) for name in free]
+        return -np.concatenate(parts) / scale
+
+    def callback(z):
+        same = "z" in last and np.array_equal(last["z"], z)
+        if not report(last["value"] if same else shooting.objective(*_train_of(unpack(z)))):
+            raise StopIteration
+
+    z0 = np.concatenate([times0[1:] / T] if opt_t else [np.zeros(0)])
+    z0 = np.concatenate([z0] + [(values0[name] - ranges[name][0]) / (ranges[name][1] - ranges[name][0])
+                                for name in free])
+    constraints = [_interpulse_constraint(problem, len(z0))] if opt_t else []
+    bounds = [(0.0, 1.0)] * len(z0)
+    try:
+        scale = max(1.0, abs(shooting.objective(times0, None, values0)))
+        result = minimize(negative, z0, jac=negative_gradient, method="SLSQP", bounds=bounds, constraints=constraints,
+                          callback=callback, options={"maxiter": problem.solver.max_iterations, "ftol": 1e-13})
+        # SLSQP may overshoot a bound by rounding
+        times, values = unpack(np.clip(result.x, 0.0, 1.0) if not opt_t else
+                               np.concatenate([result.x[:n - 1], np.clip(result.x[n - 1:], 0.0, 1.0)]))
+        order, times, values = shooting._ordered(times, values)
+        shortfall = _shortfall(problem, times)
+        if GAP_TOLERANCE < shortfall <= REPAIR_LIMIT * max(1.0, T):
+            times = _onto_constraints(problem, times)  # SLSQP meets constraints only to its tolerance
+            shortfall = _shortfall(problem, times)
+        if shortfall > GAP_TOLERANCE:
+            return ("failure", f"start {index + 1}: SLSQP ended on an infeasible train (a gap {shortfall:.3g} s "
+                               f"below min_interval): {result.message}")
+        return ("run", (shooting.objective(times, None, values), times, values, result, index))
+    except StopIteration:
+        return ("stopped",)
+    except FmuError as exc:
+        return ("failure", f"start {index + 1}: {exc}")
+
+
+def start_workers(starts: int) -> int:
+    """Processes for the multi-start: one per start up to the cores this process may use; 1
+    inside a daemonic process (a Dask worker may not fork children) or where the platform
+    cannot fork (the children inherit the open FMU instance)."""
+    import multiprocessing
+
+    if starts < 2 or "fork" not in multiprocessing.get_all_start_methods() or multiprocessing.current_process().daemon:
+        return 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(starts, cores))
+
+
+_FORKED: dict = {}  # what a forked start process finds: the parent's shooting, problem and queue
+
+
+def _forked_start(index: int, times0, values0: dict):
+    shooting, problem, queue = _FORKED["shooting"], _FORKED["problem"], _FORKED["queue"]
+    history = []
+
+    def report(value):
+        history.append(value)
+        queue.put((index, value))  # the parent's monitor hears of every iteration
+        return True  # Cancel: the parent ends the processes
+
+    before = shooting.evaluations
+    outcome = _one_start(shooting, problem, index, times0, values0, report)
+    return outcome, history, shooting.evaluations - before
+
+
+def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, history: list[float],
+                         workers: int) -> list[tuple]:
+    """The starts in forked processes, each on its copy of the open FMU instance. The monitor
+    hears of each iteration as it comes, and Cancel ends the processes; the history is in start
+    order, as the starts one after the other would give it."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("fork")
+    queue = context.SimpleQueue()
+    _FORKED.update(shooting=shooting, problem=problem, queue=queue)
+    iteration, done = 0, {}
+
+    def drain():
+        nonlocal iteration
+        while not queue.empty():
+            index, value = queue.get()
+            iteration += 1
+            monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
+
+    try:
+        with context.Pool(workers) as pool:
+            jobs = [pool.apply_async(_forked_start, (index, times0, values0)) for index, times0 in enumerate(starts)]
+            while len(done) < len(jobs) and not monitor.cancelled:
+                jobs[min(set(range(len(jobs))) - set(done))].wait(0.02)
+                drain()
+                done.update({index: job.get() for index, job in enumerate(jobs) if index not in done and job.ready()})
+            if monitor.cancelled:
+                pool.terminate()
+    finally:
+        _FORKED.clear()
+        queue.close()
+    outcomes = []
+    for index in sorted(done):
+        outcome, own, evaluations = done[index]
+        shooting.evaluations += evaluations
+        history += own
+        outcomes.append(outcome)
+    return outcomes
 
 
 def _train_of(unpacked):
