@@ -94,7 +94,8 @@ def test_adjoint_gradient_matches_differences_of_an_independent_integration(fmu_
 
 
 EXAMPLES = {"ding2003_tracking.toml": "amplitudes", "ding2007_tracking.toml": "widths",
-            "ding2007_charge.toml": "widths", "hmed2018_charge.toml": "intensities"}
+            "ding2007_charge.toml": "widths", "hmed2018_charge.toml": "intensities",
+            "ding2007_fatigue.toml": "widths"}  # the last: F(T) + 5 s * A(T), fatigue at T
 SECOND_START = {"widths": 0.00055, "intensities": 95.0}  # the second start of a problem whose times are fixed
 
 
@@ -158,6 +159,25 @@ def test_the_charge_of_a_pulse_is_the_product_of_the_declared_quantities():
     assert gradient["widths"][:2] == pytest.approx([-50000.0, -25000.0])
     assert gradient["amplitudes"][:2] == pytest.approx([-20.0, -10.0])
     assert problem.charge_unit() == "s"
+
+
+def test_the_bound_conditions_of_widths_and_intensities_read_in_display_units():
+    """Widths (declared in s) in µs and intensities (declared in mA) in mA, as the report shows
+    them; the violation itself is relative (per range of the quantity and |J|), unit-free."""
+    from fatigue_opt.certify.pulses import _bound_condition
+
+    for name, quantity, title, rule in [
+            ("ding2007_charge.toml", "widths", "widths conditions (bounds [150, 600] µs)",
+             "dJ/dpd_i = 0 inside, >= 0 at 600 µs, <= 0 at 150 µs"),
+            ("hmed2018_charge.toml", "intensities", "intensities conditions (bounds [20, 100] mA)",
+             "dJ/dintensity_i = 0 inside, >= 0 at 100 mA, <= 0 at 20 mA")]:
+        problem = load_problem(paths.PROBLEMS / name)
+        declared = next(q for q in _quantities(problem) if q.name == quantity)
+        low, high = problem.quantity_bounds(declared)
+        values = np.full(problem.count, high)  # all at the upper bound, the gradient pulling down
+        c = _bound_condition(problem, declared, values, np.full(problem.count, -20.0), 100.0)
+        assert c["name"] == title and c["description"].startswith(rule), c
+        assert c["residual"] == pytest.approx(20.0 * (high - low) / 100.0) and c["verdict"] == "fails"
 
 
 BASE = '[model]\nname = "DingForceFatigue"\n[pulses]\ncount = 2\n[objective_pulses]\nmaximize = "weighted"\n'

@@ -11,6 +11,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from fatigue_opt.kinds.pulses import quantity_display
 from fatigue_opt.modelica import declaration
 from fatigue_opt.problems import PulseProblem
 from fatigue_opt.studies.published import BAKIR_BEST
@@ -209,10 +210,12 @@ def _bound_condition(problem: PulseProblem, quantity, values: np.ndarray, gradie
     residual[at_low] = np.maximum(0.0, gradient[at_low])
     if quantity.name == "amplitudes" and (low, high) == (0.0, 1.0):
         title, rule = "amplitude conditions (Theorem 2.4 (1))", "dJ/deta_i = 0 inside (0, 1), >= 0 at 1, <= 0 at 0"
-    else:
-        unit = f" {quantity.unit}" if quantity.unit and quantity.unit != "1" else ""
-        title = f"{quantity.name} conditions (bounds [{low:g}, {high:g}]{unit})"
-        rule = f"dJ/d{quantity.array}_i = 0 inside, >= 0 at {high:g}, <= 0 at {low:g}"
+    else:  # the bounds in the quantity's display unit, as the report shows them (widths in µs)
+        shown, scale = quantity_display(quantity.unit)
+        unit = f" {shown}" if shown else ""
+        low_, high_ = f"{scale * low:g}{unit}", f"{scale * high:g}{unit}"
+        title = f"{quantity.name} conditions (bounds [{scale * low:g}, {scale * high:g}]{unit})"
+        rule = f"dJ/d{quantity.array}_i = 0 inside, >= 0 at {high_}, <= 0 at {low_}"
     return condition(title, f"{rule}; violation times (high - low)/|J|",
                      float(np.max(residual)) * span / max(1.0, abs(J)), PULSE_TOLERANCE, "relative")
 
