@@ -130,11 +130,14 @@ def _two_starts_certified(problem, fmu_dir):
     return problem, solution, data
 
 
-def _moved_train_is_refused(problem, fmu_dir, solution, data, moved):
-    """The optimum's train with times `moved`: worse, and refused by KKT stationarity."""
-    _, off = solve_and_certify(problem, fmu_dir, strategy=(moved, data["pulses"]["amplitudes"]))
+def _moved_train_is_refused(problem, fmu_dir, solution, data, moved, quantities=None, broken="KKT stationarity"):
+    """The optimum's train with times `moved` (and its other quantities, or `quantities`): worse,
+    and refused by the condition `broken` (KKT stationarity in the times)."""
+    others = {k: v for k, v in data["pulses"].items() if k not in ("times", "amplitudes", "unit_times")}
+    strategy = (moved, data["pulses"]["amplitudes"], {**others, **(quantities or {})})
+    _, off = solve_and_certify(problem, fmu_dir, strategy=strategy)
     failed = [c["name"] for c in off["certificate"]["conditions"] if c["verdict"] == "fails"]
-    assert off["certificate"]["verdict"] == "fails" and any(n.startswith("KKT stationarity") for n in failed), failed
+    assert off["certificate"]["verdict"] == "fails" and any(n.startswith(broken) for n in failed), failed
     assert off["objective"] < solution.objective
 
 
@@ -159,6 +162,22 @@ def test_marion2009_optimum_reached_by_two_starts_is_certified_and_a_perturbatio
     moved[1] *= 0.99
     assert np.diff(moved).min() > problem.min_interval
     _moved_train_is_refused(problem, fmu_dir, solution, data, moved)
+
+
+def test_marion2013_widths_optimum_reached_by_two_starts_is_certified_and_a_perturbation_is_not(fmu_dir):
+    """marion2013_widths (Marion2013PulseWidth, times and widths free): two starts to the same
+    optimum to 1e-6, certified, every width on its upper bound (600 us: more force extends the knee
+    more); pulse 4 1 % earlier (off its active gap to pulse 5) and every width 1 % shorter refused."""
+    problem, solution, data = _two_starts_certified(load_problem(paths.PROBLEMS / "marion2013_widths.toml"), fmu_dir)
+    low, high = problem.bounds["widths"]
+    widths = np.array(data["pulses"]["widths"])
+    assert widths == pytest.approx(np.full(problem.count, high), abs=1e-9 * (high - low))
+    moved = np.array(data["pulses"]["times"])
+    moved[3] *= 0.99
+    assert np.diff(moved).min() >= problem.min_interval - 1e-12
+    _moved_train_is_refused(problem, fmu_dir, solution, data, moved)
+    _moved_train_is_refused(problem, fmu_dir, solution, data, np.array(data["pulses"]["times"]),
+                            {"widths": widths * 0.99}, broken="widths conditions")
 
 
 def test_cli_solves_checks_and_reports(fmu_dir, tmp_path):
