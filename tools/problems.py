@@ -201,6 +201,10 @@ class PulseProblem:
     bounds: dict = field(default_factory=dict)  # quantity -> (low, high); omitted: the Modelica min/max
     tracking: Tracking | None = None  # a least-squares tracking term of J (running, over a window)
     charge: float = 0.0  # weight of the total charge in J (-charge * sum_i prod_q q_i), 1/(charge unit)
+    # a cost per pulse ([objective_pulses.pulse_count]): J -= pulse_cost * count, the count chosen
+    # by solving each count in `counts` = (low, high) (count is the one chosen, or high)
+    pulse_cost: float = 0.0
+    counts: tuple | None = None
 
     @property
     def kind(self) -> str:
@@ -231,7 +235,8 @@ class PulseProblem:
         return list(given) if given is not None else [quantity.start] * self.count
 
     def charge_term(self, values: dict) -> tuple[float, dict]:
-        """-charge * the total charge of a train, and its gradient per quantity. The charge of a
+        """-charge * the total charge of a train (and -pulse_cost * count, count_cost), and its
+        gradient per quantity. The charge of a
         pulse is the product of the quantities the model declares (amplitude x width on Ding2007,
         amplitude x intensity on Hmed2018, the amplitude on Ding 2003: what the model does not
         declare is fixed by the protocol); `values`: name -> one value per pulse."""
@@ -241,10 +246,15 @@ class PulseProblem:
 
         names = list(declaration(self.model).pulse.quantities)
         if not self.charge:
-            return 0.0, {name: np.zeros(self.count) for name in names}
+            return self.count_cost(), {name: np.zeros(self.count) for name in names}
         columns = np.array([np.asarray(values[name], float) for name in names])
         gradient = {name: -self.charge * np.prod(np.delete(columns, k, axis=0), axis=0) for k, name in enumerate(names)}
-        return float(-self.charge * np.prod(columns, axis=0).sum()), gradient
+        return float(-self.charge * np.prod(columns, axis=0).sum()) + self.count_cost(), gradient
+
+    def count_cost(self) -> float:
+        """-pulse_cost * count: the price of the pulses themselves (0 without a pulse_count table),
+        constant for a given count; charge_term's value includes it."""
+        return -self.pulse_cost * self.count if self.pulse_cost else 0.0
 
     def charge_unit(self) -> str:
         """The unit of a pulse's charge: the product of its declared quantities' units."""
@@ -498,6 +508,7 @@ def pulse_tables(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
     train = declared.pulse
     t_final = _horizon(horizon, 0.4)
     pulses = root.table("pulses")
+    count_given = "count" in pulses.data
     count = pulses.get("count", "integer", 8)
     min_interval = pulses.get("min_interval", "number", 0.010)
     optimize = pulses.get("optimize", "list of strings", [TIMES])
@@ -523,6 +534,26 @@ def pulse_tables(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
         charge_table.finish()
         if not charge > 0:
             charge_table.fail("weight", f"expected a positive weight, got {shown(charge)}")
+    pulse_cost, counts = 0.0, None
+    if "pulse_count" in objective.data:  # [objective_pulses.pulse_count]: J -= cost * n, n in counts
+        count_table = objective.table("pulse_count")
+        pulse_cost = count_table.get("cost", "number", required=True)
+        counts = count_table.get("counts", "list of numbers", required=True)
+        count_table.finish()
+        if not pulse_cost > 0:
+            count_table.fail("cost", f"expected a positive cost per pulse, got {shown(pulse_cost)}")
+        if len(counts) != 2 or not all(c == int(c) for c in counts) or not 1 <= counts[0] <= counts[1]:
+            count_table.fail("counts", f"expected [low, high], integers with 1 <= low <= high, got {shown(counts)}")
+        counts = (int(counts[0]), int(counts[1]))
+        if not count_given:
+            count = counts[1]
+        elif not counts[0] <= count <= counts[1]:
+            pulses.fail("count", f"expected a count in counts = [{counts[0]}, {counts[1]}] (the one solved), "
+                                 f"got {shown(count)}")
+        for name in ("times", *train.quantities):
+            if (times if name == "times" else given[name]) is not None:
+                pulses.fail(name, "not with [objective_pulses.pulse_count]: each count starts from its even "
+                                  "train and the Modelica start values")
     objective.finish()
     for table in ("control", "objective"):
         if table in root.data:
@@ -533,7 +564,7 @@ def pulse_tables(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
         if weights:
             objective.fail("weights", "only with maximize = \"weighted\"")
         weights = {"F": 1.0}
-    elif not weights and tracking is None and not charge:
+    elif not weights and tracking is None and not charge:  # (a pulse cost alone has its optimum at the fewest)
         objective.fail("weights", f"missing; maximize = \"weighted\" needs weights on {', '.join(declared.objectives)} "
                                   "or a [objective_pulses.tracking] or [objective_pulses.charge] table")
     if count < 1:
@@ -547,10 +578,17 @@ def pulse_tables(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
             pulses.fail("optimize", f"expected a list of {listed}, got {shown(item)}")
     if len(set(optimize)) < len(optimize):
         pulses.fail("optimize", f"expected each of {listed} at most once, got {shown(optimize)}")
-    if count * min_interval > t_final + GAP_TOLERANCE:
+    largest = counts[1] if counts else count
+    if largest * min_interval > t_final + GAP_TOLERANCE:
+        if counts:
+            count_table.fail("counts", f"infeasible: {largest} pulses at least {min_interval} s apart (also before "
+                                       f"the end) need {largest * min_interval:.6g} s > t_final = {t_final} s")
         pulses.fail("count", f"infeasible: {count} pulses at least {min_interval} s apart (also before the end) "
                              f"need {count * min_interval:.6g} s > t_final = {t_final} s")
-    if count > train.capacity:
+    if largest > train.capacity:
+        if counts:
+            count_table.fail("counts", f"expected at most {train.capacity_name} = {train.capacity} pulses, got "
+                                       f"{shown(largest)}")
         pulses.fail("count", f"expected at most {train.capacity_name} = {train.capacity} pulses (the capacity "
                              f"declared in {Path(declared.file).name}), got {shown(count)}")
     if times is not None:
@@ -588,6 +626,7 @@ def pulse_tables(root: _Reader, horizon: _Reader, common: dict) -> PulseProblem:
                         times=tuple(times) if times is not None else None,
                         amplitudes=tuple(amplitudes) if amplitudes is not None else None,
                         weights=weights, quantities=others, tracking=tracking, charge=charge,
+                        pulse_cost=pulse_cost, counts=counts,
                         bounds={k: tuple(v) for k, v in bounds.items()}, **common)
 
 

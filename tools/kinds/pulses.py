@@ -44,6 +44,8 @@ def to_dict(problem) -> dict:
                                  "target_values": list(t.values)}
     if problem.charge:
         objective["charge"] = {"weight": problem.charge}
+    if problem.counts:
+        objective["pulse_count"] = {"cost": problem.pulse_cost, "counts": list(problem.counts)}
     return {"pulses": pulses, "objective_pulses": objective}
 
 
@@ -94,7 +96,38 @@ def optimality(sm, problem, data: dict, train, fmu_path, source: str):
     times, quantities = train
     conditions = replay_pulses(sm, problem, data, times, quantities, source)
     optimality_conditions, details = pulse_conditions(sm, problem, times, quantities, fmu_path)
+    if problem.counts:
+        conditions.append(count_condition(problem, data, source))
     return conditions + optimality_conditions, details
+
+
+def count_condition(problem, data: dict, source: str) -> dict:
+    """A pulse-count cost: the result's count is the best of the counts its record says were
+    solved (solver.counts, every count of problem.counts once), and its row is its objective.
+    The other counts' optima are the solver's claim, each as good as its multi-start: only the
+    chosen count's necessary conditions are checked."""
+    from fatigue_opt.certify.conditions import CertificateError, condition
+    from fatigue_opt.certify.replay import agreement_tolerance
+
+    rows = data["solver"].get("counts")
+    low, high = problem.counts
+    if rows is None and data["status"] == "evaluated":  # a given train at the problem's count: no choice made
+        return condition("pulse count the best of the counts solved", f"not run: the train of {problem.count} pulses "
+                         "was given, not chosen among counts", 0.0, 0.0, info=True)
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows) or \
+            sorted(r.get("count") for r in rows if isinstance(r.get("count"), int)) != list(range(low, high + 1)):
+        raise CertificateError(f"{source}: solver.counts: expected one row per count {low}..{high} of "
+                               "[objective_pulses.pulse_count]")
+    values = {r["count"]: r.get("objective") for r in rows}
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values.values()):
+        raise CertificateError(f"{source}: solver.counts: expected a finite objective per count")
+    J = data["objective"]
+    scale = max(1.0, abs(J))
+    residual = max(abs(values[problem.count] - J), max(values.values()) - J, 0.0) / scale
+    return condition("pulse count the best of the counts solved",
+                     f"n = {problem.count} of {low}..{high}: max(|J(n) in solver.counts - J|, max_m J(m) - J) / "
+                     "max(1, |J|) (each J(m) the optimum found at m pulses, cost included)", residual,
+                     agreement_tolerance(problem), "relative")
 
 
 def published(problem, J: float, verdict: str, status: str):
@@ -139,13 +172,21 @@ def problem_rows(data: dict) -> list[list[str]]:
         unit, scale = quantity_display(p.charge_unit())  # a charge in s (amplitude times width) in µs
         objective += (f" − {p.charge / scale:g}·Σ_i {'·'.join(declaration(p.model).pulse.quantities)} "
                       f"({unit or '1'})")
+    counted = []
+    if p.counts:
+        objective += f" − {p.pulse_cost:g}·n"
+        table = data.get("solver", {}).get("counts") or []
+        solved = ", ".join(f"{r['count']}: {r['objective']:.6g}" for r in table if isinstance(r, dict) and
+                           isinstance(r.get("objective"), (int, float)))
+        counted = [["pulse count", f"n = {p.count}, the best of n = {p.counts[0]}..{p.counts[1]} solved one by one"
+                                   + (f" (J per n: {solved})" if solved else "")]]
     boxes = ", ".join(f"{name} in [{scale * low:g}, {scale * high:g}]{' ' + unit if unit else ''}"
                       for name, q in declaration(p.model).pulse.quantities.items()
                       for low, high in [p.quantity_bounds(q)] for unit, scale in [quantity_display(q.unit)])
     return [["objective", f"maximize {objective}"], ["horizon", f"T = {problem['horizon']['t_final']:g} s"],
             ["pulses", f"n = {pulses['count']}, t_1 = 0, t_(i+1) − t_i ≥ I_m = {1000 * pulses['min_interval']:g} ms "
                        f"(also before T), {boxes}"],
-            ["controls", controls]]
+            ["controls", controls], *counted]
 
 
 def final_values(model: str) -> list[tuple[str, str, float]]:

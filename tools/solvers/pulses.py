@@ -193,7 +193,8 @@ class PulseShooting:
         finally:
             for _, state in checkpoints:
                 cs.free_state(state)
-        return value, d_times[back][1:] if want_times else None, d_quantities
+        # the price of the pulses is constant in the train: J has it, the differences do not
+        return value + self.problem.count_cost(), d_times[back][1:] if want_times else None, d_quantities
 
     def _plain_differences(self, times, values: dict, want_times: bool, wanted: tuple):
         """value_and_quantity_gradients by differences of whole runs: a running term depends on
@@ -281,8 +282,41 @@ def feasible_starts(problem: PulseProblem) -> list[np.ndarray]:
 def solve_pulses(problem: PulseProblem, fmu_path, monitor: Monitor | None = None,
                  train: tuple | None = None) -> Solution:
     """Optimize the train; or, with `train` = (times, amplitudes) or (times, amplitudes,
-    {quantity: values}), evaluate that train."""
+    {quantity: values}), evaluate that train (at the problem's count). With a pulse_count table
+    (problem.counts) and no train: solve each count, keep the best J (which has -pulse_cost * n)."""
+    if problem.counts and train is None:
+        return solve_counts(problem, fmu_path, monitor)
     return run(PulseSteps(), problem, fmu_path, monitor, train)
+
+
+def solve_counts(problem: PulseProblem, fmu_path, monitor: Monitor | None = None) -> Solution:
+    """The outer enumeration of a pulse-count cost: the problem solved at each count n in
+    problem.counts (its multi-start, from the even train), J(n) = (the objective at n) -
+    pulse_cost * n; the solution of the best n, whose solver record lists every count's J and
+    final weighted states (solver.counts). Each count's optimum is as good as its multi-start:
+    the certificate checks the chosen count's necessary conditions, not the other counts."""
+    import dataclasses
+
+    monitor = monitor or Monitor()
+    low, high = problem.counts
+    solutions = []
+    for n in range(low, high + 1):
+        if monitor.cancelled:
+            break
+        solutions.append(run(PulseSteps(), dataclasses.replace(problem, count=n), fmu_path, monitor))
+    finished = [s for s in solutions if s.status != "failed"] or solutions
+    best = max(finished, key=lambda s: s.objective)
+    table = [{"count": s.problem.count, "objective": s.objective, "status": s.status,
+              "pulse_cost": s.problem.count_cost(),
+              **{name: s.final_state[name] for name in problem.weights if name in s.final_state}}
+             for s in solutions]
+    wall = sum(s.solver.get("wall_time", 0.0) for s in solutions)
+    best.solver = {**best.solver, "counts": table, "wall_time": wall,
+                   "fmu_evaluations": sum(s.solver.get("fmu_evaluations", 0) for s in solutions)}
+    best.message = f"pulse count {best.problem.count} of {low}..{high} (best J); {best.message}"
+    if monitor.cancelled and best.status != "cancelled":
+        best.status, best.solver["status"] = "cancelled", "cancelled"
+    return best
 
 
 class PulseSteps:
