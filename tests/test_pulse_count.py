@@ -102,3 +102,14 @@ def test_pulse_count_mistakes_name_the_key(pulses, table, key, expected):
     with pytest.raises(ProblemError) as error:
         problem_from_dict(tomllib.loads(BASE.format(pulses=pulses, table=table)), "t.toml")
     assert error.value.key == key and expected in str(error.value), str(error.value)
+
+
+def test_the_report_lists_the_counts_solved(solved):
+    from fatigue_opt.kinds.pulses import problem_rows
+
+    _, _, data = solved
+    rows = dict(problem_rows(data))
+    assert rows["objective"] == "maximize F(T) − 20·n"
+    n = data["problem"]["pulses"]["count"]
+    assert rows["pulse count"].startswith(f"n = {n}, the best of n = 2..8 solved one by one (J per n: 2: ")
+    assert f"{n}: {data['objective']:.6g}" in rows["pulse count"]
