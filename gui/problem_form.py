@@ -112,8 +112,15 @@ def pulse_fields(model: str) -> list[Field]:
         Field(("objective_pulses", "charge", "weight"), "charge weight", "optional number",
               unit=f"1/{charge_unit}" if charge_unit else "", bounds="> 0",
               source=f"J −= weight · Σ_i {charge} (the charge of pulse i)", empty="no charge cost"),
+        Field(("objective_pulses", "pulse_count", "cost"), "cost per pulse", "optional number", unit="",
+              bounds="> 0", source=PULSE_COUNT + " (in J's unit: N for F(T))", empty="no pulse cost"),
+        Field(("objective_pulses", "pulse_count", "counts"), "pulse counts to solve", "list", unit="",
+              bounds="low, high: integers, 1 ≤ low ≤ high", source=PULSE_COUNT, empty="with a cost per pulse"),
     ]
     return fields + SOLVER_FIELDS
+
+
+PULSE_COUNT = "J −= cost · n: each count n in [low, high] solved, the best J kept (no times or quantity lists)"
 
 
 class PulsePage(QWidget):
@@ -344,7 +351,7 @@ class ProblemForm(QGroupBox):
             doc.setdefault("pulses", {})["optimize"] = [name for name, box in page.boxes.items() if box.isChecked()]
             table = doc.get("objective_pulses", {})
             weights = table.get("weights", {})
-            terms = {k: table[k] for k in ("tracking", "charge") if k in table}
+            terms = {k: table[k] for k in ("tracking", "charge", "pulse_count") if k in table}
             if terms and weights:  # a zero weight beside a tracking or charge term: no final value
                 weights = {k: v for k, v in weights.items() if v} or {"F": 0.0}
             final = weights == {"F": 1.0} or not weights  # empty weights: F(T), as the placeholder says

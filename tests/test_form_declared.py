@@ -40,7 +40,7 @@ def test_an_effort_model_gets_the_fields_it_declares(form, model):
 
 @pytest.mark.parametrize("name", ["xia_load.toml", "veltink_current.toml", "ding2003_tracking.toml",
                                   "ding2007_tracking.toml", "ding2007_charge.toml", "hmed2018_charge.toml",
-                                  "ding2007_fatigue.toml", "marion2013_widths.toml"])
+                                  "ding2007_fatigue.toml", "marion2013_widths.toml", "ding2003_pulse_count.toml"])
 def test_a_problem_survives_the_form(form, name):
     problem = load_problem(paths.PROBLEMS / name)
     form.set_problem(problem)
