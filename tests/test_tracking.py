@@ -203,3 +203,21 @@ def test_tracking_mistakes_name_the_key(table, key, expected):
         problem_from_dict(tomllib.loads(BASE + table), "t.toml")
     where = table.split("]")[0][1:]
     assert error.value.key == f"[{where}] {key}" and expected in str(error.value), str(error.value)
+
+
+@pytest.mark.parametrize("name, weights", [("hmed2018_charge.toml", {"F": 1.0, "A": 5.0}),
+                                           ("marion2013_times.toml", {"theta": -1.0, "A": 0.001})])
+def test_fatigue_at_T_weighs_on_the_other_pulse_models_with_no_code_of_theirs(fmu_dir, name, weights):
+    """A weight on the declared fatigue state A(T) (next to F or theta) on Hmed2018 (intensities)
+    and Marion2013 (times): solved, certified, and the weight on A lowers A's loss against the
+    same problem without it (A falls with the force: dA/dt = alpha_A F + recovery). No claim of
+    two starts agreeing here: on Marion2013 with the A weight the first two starts end on two
+    local optima (J = 0.844035 and 0.845836), the better one kept and certified."""
+    problem = load_problem(paths.PROBLEMS / name)
+    problem = replace(problem, charge=0.0, weights=weights, solver=replace(problem.solver, starts=2))
+    _, data = api.solve_and_certify(problem, fmu_dir)
+    assert data["status"] == "converged" and data["certificate"]["verdict"] == "holds", data["certificate"]["conditions"]
+    assert data["objective"] == pytest.approx(max(data["solver"]["start_objectives"]), rel=1e-12)
+    _, without = api.solve_and_certify(replace(problem, weights={k: v for k, v in weights.items() if k != "A"}), fmu_dir)
+    assert without["certificate"]["verdict"] == "holds"
+    assert data["final_state"]["A"] > without["final_state"]["A"]
