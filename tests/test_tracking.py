@@ -95,7 +95,7 @@ def test_adjoint_gradient_matches_differences_of_an_independent_integration(fmu_
 
 EXAMPLES = {"ding2003_tracking.toml": "amplitudes", "ding2007_tracking.toml": "widths",
             "ding2007_charge.toml": "widths", "hmed2018_charge.toml": "intensities",
-            "ding2007_fatigue.toml": "widths"}  # the last: F(T) + 5 s * A(T), fatigue at T
+            "ding2007_fatigue.toml": "widths"}  # the last: F(T) + 1 s * A(T), fatigue at T
 SECOND_START = {"widths": 0.00055, "intensities": 95.0}  # the second start of a problem whose times are fixed
 
 
