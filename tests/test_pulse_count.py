@@ -113,3 +113,14 @@ def test_the_report_lists_the_counts_solved(solved):
     n = data["problem"]["pulses"]["count"]
     assert rows["pulse count"].startswith(f"n = {n}, the best of n = 2..8 solved one by one (J per n: 2: ")
     assert f"{n}: {data['objective']:.6g}" in rows["pulse count"]
+
+
+def test_a_record_without_its_counts_is_not_certified(solved, fmu_dir):
+    from fatigue_opt.certify.conditions import CertificateError
+
+    _, _, data = solved
+    tampered = copy.deepcopy(data)
+    tampered.pop("certificate")
+    tampered["solver"]["counts"] = tampered["solver"]["counts"][:-1]  # count 8 left out
+    with pytest.raises(CertificateError, match=r"solver.counts: expected one row per count 2..8"):
+        certify_result(tampered, fmu_dir)
