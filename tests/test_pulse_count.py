@@ -124,3 +124,23 @@ def test_a_record_without_its_counts_is_not_certified(solved, fmu_dir):
     tampered["solver"]["counts"] = tampered["solver"]["counts"][:-1]  # count 8 left out
     with pytest.raises(CertificateError, match=r"solver.counts: expected one row per count 2..8"):
         certify_result(tampered, fmu_dir)
+
+
+def test_a_cancelled_enumeration_is_refused_not_an_error(fmu_dir):
+    """Cancelled after the first count: the solution of what was solved, and a certificate that
+    fails (the solve did not finish, nor did the counts) instead of an error."""
+    from fatigue_opt.progress import Monitor
+    from fatigue_opt.results import solution_to_dict
+
+    class StopAfterFirst(Monitor):
+        def iteration(self, *args):
+            super().iteration(*args)
+            self.cancel()
+
+    problem = dataclasses.replace(load_problem(EXAMPLE), solver=dataclasses.replace(load_problem(EXAMPLE).solver,
+                                                                                      starts=1))
+    solution = api.solve(problem, fmu_dir, monitor=StopAfterFirst())
+    assert solution.status == "cancelled" and len(solution.solver["counts"]) == 1
+    certificate = certify_result(solution_to_dict(solution), fmu_dir)
+    failed = [c["name"] for c in certificate["conditions"] if c["verdict"] == "fails"]
+    assert certificate["verdict"] == "fails" and "pulse count the best of the counts solved" in failed, failed

@@ -114,8 +114,12 @@ def count_condition(problem, data: dict, source: str) -> dict:
     if rows is None and data["status"] == "evaluated":  # a given train at the problem's count: no choice made
         return condition("pulse count the best of the counts solved", f"not run: the train of {problem.count} pulses "
                          "was given, not chosen among counts", 0.0, 0.0, info=True)
-    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows) or \
-            sorted(r.get("count") for r in rows if isinstance(r.get("count"), int)) != list(range(low, high + 1)):
+    complete = isinstance(rows, list) and all(isinstance(r, dict) for r in rows) and \
+        sorted(r.get("count") for r in rows if isinstance(r.get("count"), int)) == list(range(low, high + 1))
+    if not complete and data["status"] == "cancelled":  # stopped before every count was solved
+        return condition("pulse count the best of the counts solved", "the solve was cancelled before every count "
+                         f"of {low}..{high} was solved", 1.0, 0.0, "relative")
+    if not complete:
         raise CertificateError(f"{source}: solver.counts: expected one row per count {low}..{high} of "
                                "[objective_pulses.pulse_count]")
     values = {r["count"]: r.get("objective") for r in rows}
@@ -123,11 +127,12 @@ def count_condition(problem, data: dict, source: str) -> dict:
         raise CertificateError(f"{source}: solver.counts: expected a finite objective per count")
     J = data["objective"]
     scale = max(1.0, abs(J))
-    residual = max(abs(values[problem.count] - J), max(values.values()) - J, 0.0) / scale
+    solved = [values[r["count"]] for r in rows if r.get("status") != "failed"] or [values[problem.count]]
+    residual = max(abs(values[problem.count] - J), max(solved) - J, 0.0) / scale
     return condition("pulse count the best of the counts solved",
                      f"n = {problem.count} of {low}..{high}: max(|J(n) in solver.counts - J|, max_m J(m) - J) / "
-                     "max(1, |J|) (each J(m) the optimum found at m pulses, cost included)", residual,
-                     agreement_tolerance(problem), "relative")
+                     "max(1, |J|) (each J(m) the optimum found at m pulses, cost included; counts whose every start "
+                     "failed left out)", residual, agreement_tolerance(problem), "relative")
 
 
 def published(problem, J: float, verdict: str, status: str):
