@@ -94,7 +94,8 @@ def test_adjoint_gradient_matches_differences_of_an_independent_integration(fmu_
 
 
 EXAMPLES = {"ding2003_tracking.toml": "amplitudes", "ding2007_tracking.toml": "widths",
-            "ding2007_charge.toml": "widths", "hmed2018_charge.toml": "intensities"}
+            "ding2007_charge.toml": "widths", "hmed2018_charge.toml": "intensities",
+            "ding2007_fatigue.toml": "widths"}  # the last: F(T) + 1 s * A(T), fatigue at T
 SECOND_START = {"widths": 0.00055, "intensities": 95.0}  # the second start of a problem whose times are fixed
 
 
@@ -160,6 +161,25 @@ def test_the_charge_of_a_pulse_is_the_product_of_the_declared_quantities():
     assert problem.charge_unit() == "s"
 
 
+def test_the_bound_conditions_of_widths_and_intensities_read_in_display_units():
+    """Widths (declared in s) in µs and intensities (declared in mA) in mA, as the report shows
+    them; the violation itself is relative (per range of the quantity and |J|), unit-free."""
+    from fatigue_opt.certify.pulses import _bound_condition
+
+    for name, quantity, title, rule in [
+            ("ding2007_charge.toml", "widths", "widths conditions (bounds [150, 600] µs)",
+             "dJ/dpd_i = 0 inside, >= 0 at 600 µs, <= 0 at 150 µs"),
+            ("hmed2018_charge.toml", "intensities", "intensities conditions (bounds [20, 100] mA)",
+             "dJ/dintensity_i = 0 inside, >= 0 at 100 mA, <= 0 at 20 mA")]:
+        problem = load_problem(paths.PROBLEMS / name)
+        declared = next(q for q in _quantities(problem) if q.name == quantity)
+        low, high = problem.quantity_bounds(declared)
+        values = np.full(problem.count, high)  # all at the upper bound, the gradient pulling down
+        c = _bound_condition(problem, declared, values, np.full(problem.count, -20.0), 100.0)
+        assert c["name"] == title and c["description"].startswith(rule), c
+        assert c["residual"] == pytest.approx(20.0 * (high - low) / 100.0) and c["verdict"] == "fails"
+
+
 BASE = '[model]\nname = "DingForceFatigue"\n[pulses]\ncount = 2\n[objective_pulses]\nmaximize = "weighted"\n'
 
 
@@ -183,3 +203,21 @@ def test_tracking_mistakes_name_the_key(table, key, expected):
         problem_from_dict(tomllib.loads(BASE + table), "t.toml")
     where = table.split("]")[0][1:]
     assert error.value.key == f"[{where}] {key}" and expected in str(error.value), str(error.value)
+
+
+@pytest.mark.parametrize("name, weights", [("hmed2018_charge.toml", {"F": 1.0, "A": 5.0}),
+                                           ("marion2013_times.toml", {"theta": -1.0, "A": 0.001})])
+def test_fatigue_at_T_weighs_on_the_other_pulse_models_with_no_code_of_theirs(fmu_dir, name, weights):
+    """A weight on the declared fatigue state A(T) (next to F or theta) on Hmed2018 (intensities)
+    and Marion2013 (times): solved, certified, and the weight on A lowers A's loss against the
+    same problem without it (A falls with the force: dA/dt = alpha_A F + recovery). No claim of
+    two starts agreeing here: on Marion2013 with the A weight the first two starts end on two
+    local optima (J = 0.844035 and 0.845836), the better one kept and certified."""
+    problem = load_problem(paths.PROBLEMS / name)
+    problem = replace(problem, charge=0.0, weights=weights, solver=replace(problem.solver, starts=2))
+    _, data = api.solve_and_certify(problem, fmu_dir)
+    assert data["status"] == "converged" and data["certificate"]["verdict"] == "holds", data["certificate"]["conditions"]
+    assert data["objective"] == pytest.approx(max(data["solver"]["start_objectives"]), rel=1e-12)
+    _, without = api.solve_and_certify(replace(problem, weights={k: v for k, v in weights.items() if k != "A"}), fmu_dir)
+    assert without["certificate"]["verdict"] == "holds"
+    assert data["final_state"]["A"] > without["final_state"]["A"]
