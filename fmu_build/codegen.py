@@ -12,6 +12,7 @@ import casadi as ca
 
 from fatigue_opt.build.errors import ModelError
 from fatigue_opt.build.explicit import parameter_events
+from fatigue_opt.build.frozen import Freezer
 from fatigue_opt.build.layout import Layout
 
 RUNTIME = Path(__file__).parent / "runtime"
@@ -19,7 +20,8 @@ _KINDS = {"time": "VK_TIME", "parameter": "VK_PARAMETER", "constant": "VK_CONSTA
           "calculated": "VK_CALCULATED", "input": "VK_INPUT", "state": "VK_STATE",
           "derivative": "VK_DERIVATIVE", "algebraic": "VK_ALGEBRAIC", "discrete": "VK_DISCRETE"}
 FUNCTION_NAMES = ("ode", "alg", "jvp", "vjp", "events", "calc", "x0", "parameter_checks", "state_checks",
-                  "discrete", "discrete_start")
+                  "discrete", "discrete_start", "frozen")
+FROZEN_READERS = ("ode", "alg", "jvp", "vjp", "state_checks")  # take fz as their last input (frozen.py)
 TYPE_CODES = {"Real": 0, "Integer": 1, "Boolean": 2}  # VariableInfo.type (fmu_model.h)
 
 
@@ -54,6 +56,21 @@ def model_functions(layout: Layout) -> list[ca.Function]:
         "discrete": (args + [m.m, m.init], [m.d_next, m.m_next]),
         "discrete_start": (args, [m.m_start]),
     }
+    # the work that changes only at events, once per event (frozen.py)
+    freezer = Freezer(m.t, ca.vertcat(m.p, m.r, m.d))
+    outputs = [e for name in FROZEN_READERS for e in definitions[name][1]]
+    sizes = [e.numel() for e in outputs]
+    rewritten = freezer.rewrite(ca.vertcat(m.x, m.u, seed_x, seed_u, bar_dx, bar_z), ca.vertcat(*outputs))
+    fz, (rewritten,), fz_values, rate = freezer.finish([rewritten])
+    parts, at = [], 0
+    for size in sizes:
+        parts.append(rewritten[at:at + size, :])
+        at += size
+    for name in FROZEN_READERS:
+        inputs, outputs = definitions[name]
+        definitions[name] = (inputs + [fz], parts[:len(outputs)])
+        parts = parts[len(outputs):]
+    definitions["frozen"] = ([freezer.te, m.p, m.r, m.d], [fz_values, rate])
     functions = []
     for name in FUNCTION_NAMES:
         inputs, outputs = definitions[name]
@@ -70,10 +87,12 @@ def write_sources(layout: Layout, token: str, tolerance: float, version: int, di
     directory.mkdir(parents=True, exist_ok=True)
     functions_file = f"{layout.identifier}_functions.c"
     generator = ca.CodeGenerator(functions_file, {"with_header": True, "casadi_int": "long long int"})
-    for f in model_functions(layout):
+    functions = model_functions(layout)
+    for f in functions:
         generator.add(f)
     generator.generate(str(directory) + "/")
-    (directory / "model.c").write_text(_model_table(layout, token, tolerance))
+    n_frozen = functions[FUNCTION_NAMES.index("frozen")].size1_out(0)
+    (directory / "model.c").write_text(_model_table(layout, token, tolerance, n_frozen))
     names = [functions_file, functions_file[:-2] + ".h", "model.c"]
     runtime = sorted(RUNTIME.glob("fmu_*.[ch]")) + [RUNTIME / f"fmi{version}_api.c"]
     for path in runtime + sorted((RUNTIME / f"fmi{version}").glob("*.h")):
@@ -120,7 +139,7 @@ def _check_location(check) -> str:
     return where + (f", element {index}" if index else "")
 
 
-def _model_table(layout: Layout, token: str, tolerance: float) -> str:
+def _model_table(layout: Layout, token: str, tolerance: float, n_frozen: int) -> str:
     m = layout.model
     rows = []
     for v in layout.variables:
@@ -168,5 +187,6 @@ def _model_table(layout: Layout, token: str, tolerance: float) -> str:
         "    EVENT_USE_START, EVENT_USE,\n"
         f"    {functions},\n"
         f"    {tolerance!r},\n"
-        f"    {m.n_indicators}\n"
+        f"    {m.n_indicators},\n"
+        f"    {n_frozen}\n"
         "};\n")

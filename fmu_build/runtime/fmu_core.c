@@ -88,26 +88,56 @@ int core_call(Instance *inst, const CasadiFunction *f, const double *const *in, 
     return f->eval(inst->arg, inst->res, inst->iw, inst->w, 0);
 }
 
+/* fz at te (fmu_model.h): the work of (p, r, d), done once until they change */
+static void frozen_at(Instance *inst, double te) {
+    const double *in[4] = {&te, inst->p, inst->r, inst->d};
+    double *out[2] = {inst->fz, &inst->fz_rate};
+    core_call(inst, &inst->m->frozen, in, 4, out, 2);
+    inst->fz_saved[0] = te;
+    inst->fz_saved[1] = 1.0;
+}
+
+/* Before an evaluation at t: fz valid, and the shared exponentials exp(alpha*(t - te)) within
+ * exp(+-FOLD_HORIZON) (the rate is max |alpha| / FOLD_HORIZON, fmu_build/frozen.py). */
+static void ensure_frozen(Instance *inst, double t) {
+    if (inst->fz_saved[1] != 0.0 && !(fabs(t - inst->fz_saved[0]) * inst->fz_rate > 1.0)) return;
+    frozen_at(inst, t);
+}
+
+void core_frozen_changed(Instance *inst) {
+    inst->fz_saved[0] = inst->fz_saved[1] = 0.0;
+}
+
+void core_frozen_restored(Instance *inst) {
+    if (inst->fz_saved[1] != 0.0) frozen_at(inst, inst->fz_saved[0]);
+}
+
 void core_eval_ode(Instance *inst, double t, const double *x, double *dx) {
-    const double *in[6] = {&t, x, inst->u, inst->p, inst->r, inst->d};
+    const double *in[7] = {&t, x, inst->u, inst->p, inst->r, inst->d, inst->fz};
     double *out[1] = {dx};
-    core_call(inst, &inst->m->ode, in, 6, out, 1);
+    ensure_frozen(inst, t);
+    core_call(inst, &inst->m->ode, in, 7, out, 1);
 }
 
 static void ensure_derived(Instance *inst) {
-    const double *in[6];
+    const double *in[7];
     double *out[1];
     if (inst->derived_valid) return;
     core_eval_ode(inst, inst->time, inst->x, inst->dx);
     in[0] = &inst->time; in[1] = inst->x; in[2] = inst->u; in[3] = inst->p; in[4] = inst->r; in[5] = inst->d;
+    in[6] = inst->fz;
     out[0] = inst->z;
-    core_call(inst, &inst->m->alg, in, 6, out, 1);
+    core_call(inst, &inst->m->alg, in, 7, out, 1);
     inst->derived_valid = 1;
 }
 
 void core_update_relations(Instance *inst) {
     int j;
-    for (j = 0; j < inst->m->nr; j++) inst->r[j] = inst->time >= inst->tau[j] ? 1.0 : 0.0;
+    for (j = 0; j < inst->m->nr; j++) {
+        double r = inst->time >= inst->tau[j] ? 1.0 : 0.0;
+        if (r != inst->r[j]) core_frozen_changed(inst);
+        inst->r[j] = r;
+    }
     inst->derived_valid = 0;
     inst->k1_valid = 0;
 }
@@ -140,6 +170,7 @@ int core_discrete_update(Instance *inst, int initial) {
     if (changed) {
         inst->derived_valid = 0;
         inst->k1_valid = 0;
+        core_frozen_changed(inst);
         core_log(inst, ST_OK, "logEvents", "t = %.16g: a when-equation fired", inst->time);
     }
     return changed;
@@ -165,6 +196,7 @@ static void initial_discrete(Instance *inst) {
     discrete_start(inst);
     core_discrete_update(inst, 1);
     inst->derived_valid = 0;
+    core_frozen_changed(inst);
 }
 
 /* Would an event iteration now change something (an input or a time event moved a condition)? */
@@ -265,18 +297,20 @@ static Status refresh_parameters(Instance *inst) {
     inst->parameters_dirty = 0;
     inst->derived_valid = 0;
     inst->k1_valid = 0;
+    core_frozen_changed(inst);
     return ST_OK;
 }
 
 Status core_check_states(Instance *inst) {
     const ModelInfo *m = inst->m;
-    const double *in[6] = {&inst->time, inst->x, inst->u, inst->p, inst->r, inst->d};
+    const double *in[7] = {&inst->time, inst->x, inst->u, inst->p, inst->r, inst->d, inst->fz};
     double *ok = inst->check_ok + m->n_parameter_checks;
     double *out[2] = {ok, inst->check_values};
     char message[512];
     int i;
     if (m->n_state_checks == 0) return ST_OK;
-    core_call(inst, &m->state_checks, in, 6, out, 2);
+    ensure_frozen(inst, inst->time);
+    core_call(inst, &m->state_checks, in, 7, out, 2);
     for (i = 0; i < m->n_state_checks; i++)
         if (ok[i] == 0.0)
             return core_fail(inst, ST_ERROR, "assertion failed at t = %.16g: %s (%s)", inst->time,
@@ -303,7 +337,7 @@ static void calculated_starts(Instance *inst) {
 static void max_work(const ModelInfo *m, casadi_int *arg, casadi_int *res, casadi_int *iw, casadi_int *w) {
     const CasadiFunction *fs[] = {&m->ode, &m->alg, &m->jvp, &m->vjp, &m->events, &m->calc,
                                   &m->x0, &m->parameter_checks, &m->state_checks, &m->discrete,
-                                  &m->discrete_start};
+                                  &m->discrete_start, &m->frozen};
     size_t i;
     *arg = *res = *iw = *w = 0;
     for (i = 0; i < sizeof fs / sizeof fs[0]; i++) {
@@ -346,6 +380,7 @@ void core_reset_values(Instance *inst) {
     memset(inst->dx, 0, sizeof(double) * (size_t)m->nx);
     memset(inst->r, 0, sizeof(double) * (size_t)m->nr);
     memset(inst->mem, 0, sizeof(double) * (size_t)m->nm);
+    core_frozen_changed(inst);
     inst->time = inst->start_time = 0.0;
     inst->stop_time = 0.0;
     inst->stop_time_defined = 0;
@@ -377,10 +412,10 @@ Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
     inst->resource_dir = copy_string(resource_dir);
     /* the segments, then the scratch areas */
     n = 1 + nx + (size_t)m->nu + (size_t)m->np + (size_t)m->nq + (size_t)m->nz + nx + 2 * (size_t)m->nr +
-        (size_t)m->nd + (size_t)m->nm;
+        (size_t)m->nd + (size_t)m->nm + 2;
     inst->n_data = n;
     n += n_checks + (size_t)m->max_check_values + n_seeds + 2 * ((size_t)m->np + (size_t)m->nr) +
-         (DOPRI_STAGES + 3) * nx + (size_t)m->nd + (size_t)m->nm;
+         (DOPRI_STAGES + 3) * nx + (size_t)m->nd + (size_t)m->nm + (size_t)m->nf;
     inst->data = (double *)calloc(n + 1, sizeof(double));
     max_work(m, &sz_arg, &sz_res, &sz_iw, &sz_w);
     inst->arg = (const double **)calloc((size_t)sz_arg + 1, sizeof(double *));
@@ -402,7 +437,8 @@ Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
     inst->tau = inst->r + m->nr;
     inst->d = inst->tau + m->nr;
     inst->mem = inst->d + m->nd;
-    inst->check_ok = inst->mem + m->nm;
+    inst->fz_saved = inst->mem + m->nm;
+    inst->check_ok = inst->fz_saved + 2;
     inst->check_values = inst->check_ok + n_checks;
     inst->seeds = inst->check_values + m->max_check_values;
     inst->p_trial = inst->seeds + n_seeds;
@@ -416,6 +452,7 @@ Instance *core_instantiate(const ModelInfo *m, FmuType type, const char *name,
     inst->d_trial = inst->x_new + nx;
     inst->m_trial = inst->d_trial + m->nd;
     inst->x_dense = inst->m_trial + m->nm;
+    inst->fz = inst->x_dense + nx;
     core_reset_values(inst);
     return inst;
 }
@@ -699,6 +736,7 @@ static Status set_values(Instance *inst, const unsigned *vr, size_t n, const dou
         memcpy(inst->p, p_new, sizeof(double) * (size_t)m->np);
         inst->pending = 0;
         inst->parameters_dirty = 1;
+        core_frozen_changed(inst);
     }
     inst->derived_valid = 0;
     inst->k1_valid = 0;
@@ -813,6 +851,7 @@ Status core_update_discrete(Instance *inst, int *rhs_changed, int *next_event_de
         if (memcmp(inst->p_pending, inst->p, sizeof(double) * (size_t)m->np) != 0) {
             memcpy(inst->p, inst->p_pending, sizeof(double) * (size_t)m->np);
             inst->parameters_dirty = 1;
+            core_frozen_changed(inst);
             *rhs_changed = 1;
         }
         inst->pending = 0;
@@ -870,7 +909,7 @@ Status core_directional_derivative(Instance *inst, const unsigned *unknowns, siz
                                    double *sensitivity) {
     const ModelInfo *m = inst->m;
     double *sx = inst->seeds, *su = sx + m->nx, *ddx = su + m->nu, *dz = ddx + m->nx;
-    const double *in[8];
+    const double *in[9];
     double *out[2];
     size_t i;
     Status s;
@@ -889,9 +928,10 @@ Status core_directional_derivative(Instance *inst, const unsigned *unknowns, siz
     for (i = 0; i < n_unknown; i++)
         if (classify_unknown(inst, unknowns[i], "GetDirectionalDerivative") < 0) return ST_ERROR;
     in[0] = &inst->time; in[1] = inst->x; in[2] = inst->u; in[3] = inst->p; in[4] = inst->r; in[5] = inst->d;
-    in[6] = sx; in[7] = su;
+    in[6] = sx; in[7] = su; in[8] = inst->fz;
     out[0] = ddx; out[1] = dz;
-    core_call(inst, &m->jvp, in, 8, out, 2);
+    ensure_frozen(inst, inst->time);
+    core_call(inst, &m->jvp, in, 9, out, 2);
     for (i = 0; i < n_unknown; i++) {
         const VariableInfo *v = &m->vars[unknowns[i]];
         switch (v->kind) {
@@ -910,7 +950,7 @@ Status core_adjoint_derivative(Instance *inst, const unsigned *unknowns, size_t 
     const ModelInfo *m = inst->m;
     double *bdx = inst->seeds, *bz = bdx + m->nx, *bx = bz + m->nz, *bu = bx + m->nx;
     double *direct_x = bu + m->nu, *direct_u = direct_x + m->nx;
-    const double *in[8];
+    const double *in[9];
     double *out[2];
     size_t i;
     Status s;
@@ -935,9 +975,10 @@ Status core_adjoint_derivative(Instance *inst, const unsigned *unknowns, size_t 
     for (i = 0; i < n_known; i++)
         if (classify_known(inst, knowns[i], "GetAdjointDerivative") < 0) return ST_ERROR;
     in[0] = &inst->time; in[1] = inst->x; in[2] = inst->u; in[3] = inst->p; in[4] = inst->r; in[5] = inst->d;
-    in[6] = bdx; in[7] = bz;
+    in[6] = bdx; in[7] = bz; in[8] = inst->fz;
     out[0] = bx; out[1] = bu;
-    core_call(inst, &m->vjp, in, 8, out, 2);
+    ensure_frozen(inst, inst->time);
+    core_call(inst, &m->vjp, in, 9, out, 2);
     for (i = 0; i < n_known; i++) {
         const VariableInfo *v = &m->vars[knowns[i]];
         sensitivity[i] = v->kind == VK_STATE ? bx[v->index] + direct_x[v->index] : bu[v->index] + direct_u[v->index];

@@ -59,6 +59,9 @@ typedef struct Instance {
     double *p_pending;   /* tunable parameters set in Continuous-Time Mode, for the next event */
     double *r_before;    /* relation values before an event update */
     double *d_trial, *m_trial; /* the result of one event iteration */
+    /* fz (fmu_model.h) and its rate; fz_saved, in the saved segments, is (te, 1) while fz is
+     * valid and (0, 0) after a change of p, r or d, so a restored state recomputes the same fz */
+    double *fz, *fz_saved, fz_rate;
     int derived_valid;    /* dx and z are up to date */
     int parameters_dirty; /* q, tau and the parameter checks must be recomputed */
     int pending;          /* p_pending holds a change not applied yet */
@@ -155,6 +158,9 @@ int core_call(Instance *inst, const CasadiFunction *f, const double *const *in, 
               int n_out);
 void core_eval_ode(Instance *inst, double t, const double *x, double *dx);
 void core_update_relations(Instance *inst);
+/* p, r or d changed: fz is recomputed at the next evaluation; after a state restore, at its te */
+void core_frozen_changed(Instance *inst);
+void core_frozen_restored(Instance *inst);
 /* The event iteration of the when-equations at the current time; returns 1 if a discrete
  * variable changed (the right-hand side may then have changed). */
 int core_discrete_update(Instance *inst, int initial);

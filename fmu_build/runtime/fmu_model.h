@@ -8,6 +8,8 @@
  *   dx state derivatives                        r  relation values (0 or 1) of time events
  *   d  discrete variables (assigned in when-equations)
  *   m  memory of the event iteration: pre() values, then the previous when-conditions
+ *   fz work that changes only at events (fmu_build/frozen.py): fz[0] = te, the time it was
+ *      computed at, then values of (p, r, d); ode, alg, jvp, vjp and state_checks read it
  * State events: the last ni entries of d are the values of the state relations since the last
  * event, the last ni entries of z their event indicators (zero where the relation changes).
  * A value reference is an index into ModelInfo.vars.
@@ -81,20 +83,23 @@ typedef struct {
      * amplitude): those of p[k] are event_use[event_use_start[k] .. event_use_start[k + 1]) */
     const int *event_use_start;
     const int *event_use;
-    /* (t, x, u, p, r, d) -> dx ; (t, x, u, p, r, d) -> z */
+    /* (t, x, u, p, r, d, fz) -> dx ; (t, x, u, p, r, d, fz) -> z */
     CasadiFunction ode, alg;
-    /* (t, x, u, p, r, d, seed_x, seed_u) -> (d_dx, d_z) */
+    /* (t, x, u, p, r, d, seed_x, seed_u, fz) -> (d_dx, d_z) */
     CasadiFunction jvp;
-    /* (t, x, u, p, r, d, bar_dx, bar_z) -> (bar_x, bar_u) */
+    /* (t, x, u, p, r, d, bar_dx, bar_z, fz) -> (bar_x, bar_u) */
     CasadiFunction vjp;
     /* p -> tau (event times) ; p -> q ; p -> x0 ; p -> (parameter checks, their message values) */
     CasadiFunction events, calc, x0, parameter_checks;
-    /* (t, x, u, p, r, d) -> (state checks, their message values) */
+    /* (t, x, u, p, r, d, fz) -> (state checks, their message values) */
     CasadiFunction state_checks;
     /* one event iteration (t, x, u, p, r, d, m, initial) -> (d, m) ; (t, x, u, p, r, d) -> m at the start */
     CasadiFunction discrete, discrete_start;
+    /* (te, p, r, d) -> (fz, rate): fz is refreshed when |t - te| * rate exceeds FOLD_HORIZON */
+    CasadiFunction frozen;
     double default_tolerance;
     int ni; /* event indicators (state relations) */
+    int nf; /* entries of fz */
 } ModelInfo;
 
 extern const ModelInfo MODEL_INFO;

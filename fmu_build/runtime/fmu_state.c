@@ -10,7 +10,7 @@
 #include <string.h>
 
 #define STATE_MAGIC 0x4D465354u /* "MFST" */
-#define STATE_VERSION 2u
+#define STATE_VERSION 3u
 
 /* No padding: every byte is written, so the checksum covers only defined bytes. */
 struct FmuState {
@@ -115,6 +115,8 @@ static Status check_contents(Instance *inst, const FmuState *st, const char *fun
     }
     for (j = 0; j < m->nr; j++)
         if (r[j] != 0.0 && r[j] != 1.0) BAD("%s: the FMU state holds a relation value %g (0 or 1)", function, r[j]);
+    if (v[inst->n_data - 1] != 0.0 && v[inst->n_data - 1] != 1.0) /* whether fz was valid */
+        BAD("%s: the FMU state has an invalid flag", function);
     if (!st->parameters_dirty && m->nr > 0) { /* the event times follow from the parameters */
         core_call(inst, &m->events, in, 1, out, 1);
         for (j = 0; j < m->nr; j++)
@@ -154,6 +156,7 @@ Status core_set_state(Instance *inst, const FmuState *st) {
     memcpy(inst->k[0], st->values + inst->n_data, (size_t)inst->m->nx * sizeof(double));
     inst->derived_valid = 0;
     inst->pending = 0;
+    core_frozen_restored(inst);
     /* An importer that restores a state in Model Exchange may not re-enter Event Mode and so
      * never learns the next event time: the next completed integrator step asks for an event. */
     inst->announce = inst->type == FMU_ME;

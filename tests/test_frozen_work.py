@@ -1,0 +1,91 @@
+"""The compiler's frozen work (fmu_build/frozen.py): what changes only at events is computed once
+per event, and exponentials of time share one exp per slope.
+
+References: the model's right-hand side as the front end writes it (the Modelica source through
+pymoca, before the pass), and for the refresh of the shared factor a closed form."""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from fatigue_opt.build.build import build_package
+from fatigue_opt.build.frozen import Freezer
+from fatigue_opt.modelica import explicit_model
+from fmi_harness import Harness
+from test_discrete_compiler import package
+
+# exp per evaluation of the right-hand side after the pass: the shared factor of the pulses, and
+# Marion 2013's force-velocity term exp(-V2*theta) of the state theta
+EXPS = {"DingForceFatigue": 1, "Ding2007": 1, "Hmed2018": 1, "Marion2009": 1, "Marion2013": 2,
+        "Marion2013PulseWidth": 2}
+
+
+def rewritten(model: str):
+    em = explicit_model(model)
+    freezer = Freezer(em.t, ca.vertcat(em.p, em.r, em.d))
+    out = freezer.rewrite(ca.vertcat(em.x, em.u), em.dx)
+    fz, (new,), fz_values, rate = freezer.finish([out])
+    args = [em.t, em.x, em.u, em.p, em.r, em.d]
+    return (em, ca.Function("before", args, [em.dx]), ca.Function("after", args + [fz], [new]),
+            ca.Function("frozen", [freezer.te, em.p, em.r, em.d], [fz_values, rate]))
+
+
+def exps(f: ca.Function) -> int:
+    return sum(f.instruction_id(k) == ca.OP_EXP for k in range(f.n_instructions()))
+
+
+@pytest.mark.parametrize("model", sorted(EXPS))
+def test_pulse_models_cost_one_exp_per_slope_and_keep_their_values(model):
+    em, before, after, frozen = rewritten(model)
+    assert exps(before) >= 40  # one per pulse slot as written
+    assert exps(after) == EXPS[model]
+    rng = np.random.default_rng(1)
+    p = np.array([v.start for v in em.parameters])
+    tau = ca.Function("tau", [em.p], [em.tau])(p).full().ravel()
+    x0 = np.array([v.start if v.start is not None else 0.0 for v in em.states])
+    u = np.array([v.start or 0.0 for v in em.inputs])
+    for _ in range(20):
+        t = rng.uniform(0.0, 0.4)
+        r = (t >= tau).astype(float)
+        te = max([0.0] + [s for s in tau if s <= t])  # the last event: where the runtime refreshes
+        x = x0 * rng.uniform(0.8, 1.2, x0.size) + rng.uniform(0.0, 1.0, x0.size)
+        fz, _ = frozen(te, p, r, [])
+        a, b = before(t, x, u, p, r, []).full().ravel(), after(t, x, u, p, r, [], fz).full().ravel()
+        np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-13 * np.max(np.abs(a)))
+
+
+def test_expressions_without_exponentials_of_time_keep_their_operations():
+    em, before, after, frozen = rewritten("ThreeCompartment")
+    rng = np.random.default_rng(2)
+    p = np.array([v.start for v in em.parameters])
+    for _ in range(10):
+        x, u = rng.uniform(0.0, 1.0, em.x.numel()), rng.uniform(0.0, 5.0, em.u.numel())
+        fz, rate = frozen(0.0, p, [], [])
+        assert float(rate) == 0.0
+        # the same operations in the same order: equal to the last bit
+        assert np.array_equal(after(0.0, x, u, p, [], [], fz).full(), before(0.0, x, u, p, [], []).full())
+
+
+GROWING = '''  parameter Real T0(unit="s") = 80 "time at which the growing exponential is 1";
+  parameter Real tau(unit="s") = 0.1 "its time constant";
+  output Real x(start=0, fixed=true) "integral of exp((t - T0)/tau)";
+equation
+  der(x) = exp((time - T0)/tau);'''
+
+
+def test_the_shared_factor_is_refreshed_before_it_leaves_the_range_of_doubles(tmp_path):
+    """From te = 0 the frozen factor exp(-T0/tau) = exp(-800) is 0 in doubles: only a refresh
+    before |t - te|/tau exceeds the horizon keeps x right."""
+    built = build_package(package(tmp_path, GROWING), tmp_path / "out")
+    path = next(b.path for b in built if b.version == 2)
+    h = Harness(path, "CS")
+    h.init(tolerance=1e-10, stop=81.0)
+    for t in range(81):
+        h.step(float(t), 1.0)
+    x = float(h.get("x")[0])
+    h.free()
+    exact = 0.1 * (math.exp((81.0 - 80.0) / 0.1) - math.exp(-800.0))  # 2202.55 (units of x)
+    assert x == pytest.approx(exact, rel=1e-7)
