@@ -197,6 +197,7 @@ class MainWindow(QMainWindow):
         action(file_menu, "open_problem", "&Open problem…", self._open_problem_dialog, QKeySequence.StandardKey.Open)
         action(file_menu, "open_result", "Open &result…", self._open_result_dialog, "Ctrl+Shift+O")
         action(file_menu, "open_study", "Open s&tudy directory…", self._open_study_dialog)
+        action(file_menu, "open_session", "Open se&ssion directory…", self._open_session_dialog)
         self.recent_menu = file_menu.addMenu("Open r&ecent")
         self.recent_menu.aboutToShow.connect(self._fill_recent_menu)
         file_menu.addSeparator()
@@ -418,12 +419,26 @@ class MainWindow(QMainWindow):
         """A study's views in a window of their own (gui/study_view.py); a click opens a point."""
         from fatigue_opt.gui.study_view import StudyView
 
+        return self._show_view(lambda: StudyView(directory, self.open_result), "Cannot open the study")
+
+    def _open_session_dialog(self):
+        self._ask_path("Open session directory (fatigue-opt session --out)", "", self.open_session, directory=True)
+
+    def open_session(self, directory):
+        """A session's figures and strategies in a window of their own (gui/session_view.py)."""
+        from fatigue_opt.gui.session_view import SessionView
+
+        return self._show_view(lambda: SessionView(directory), "Cannot open the session")
+
+    def _show_view(self, make, failure: str):
+        """A window of its own made by make(), kept alive with this one; None (and the error
+        shown) when its directory cannot be read."""
         try:
-            view = StudyView(directory, self.open_result)
+            view = make()
         except ResultError as exc:
-            self.show_error("Cannot open the study", str(exc))
+            self.show_error(failure, str(exc))
             return None
-        self.study_views = [*getattr(self, "study_views", []), view]  # kept alive with the window
+        self.views = [*getattr(self, "views", []), view]
         view.show()
         return view
 

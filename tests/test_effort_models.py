@@ -1,6 +1,7 @@
 """Effort problems on the models other than ThreeCompartment (XiaFreyLaw, VeltinkRiener): a Mayer
 objective on their running integrals, solved, certified, and checked against a scipy integration
-of the papers' equations written here; and a pulse problem on Marion2013 (a Real input F_load)."""
+of the papers' equations written here; and pulse problems on Marion2013 (a Real input F_load)
+and Marion2009 (a knee angle set in the problem file)."""
 from __future__ import annotations
 
 import dataclasses
@@ -114,25 +115,74 @@ def test_marion2013_pulse_times_solved_and_certified(fmu_dir):
     solution, data = solve_and_certify(problem, fmu_dir)
     assert data["status"] == "converged"
     assert data["certificate"]["verdict"] == "holds"
-    # the train packed at the end beats the even train the starts include
+    # the optimum extends the knee further at T (a smaller theta) than the even train the starts include
     even = solve(problem, fmu_dir, strategy=(problem.start_times(), problem.start_amplitudes()))
     assert solution.objective > even.objective
 
 
-def test_cli_solves_checks_and_refuses_a_report(fmu_dir, tmp_path):
+def _two_starts_certified(problem, fmu_dir):
+    """The problem on its first two starts: both reach the optimum to 1e-6, and it certifies."""
+    problem = dataclasses.replace(problem, solver=dataclasses.replace(problem.solver, starts=2))
+    solution, data = solve_and_certify(problem, fmu_dir)
+    starts = data["solver"]["start_objectives"]
+    assert len(starts) == 2 and abs(starts[0] - starts[1]) <= 1e-6 * abs(solution.objective)
+    assert data["certificate"]["verdict"] == "holds", data["certificate"]["conditions"]
+    return problem, solution, data
+
+
+def _moved_train_is_refused(problem, fmu_dir, solution, data, moved):
+    """The optimum's train with times `moved`: worse, and refused by KKT stationarity."""
+    _, off = solve_and_certify(problem, fmu_dir, strategy=(moved, data["pulses"]["amplitudes"]))
+    failed = [c["name"] for c in off["certificate"]["conditions"] if c["verdict"] == "fails"]
+    assert off["certificate"]["verdict"] == "fails" and any(n.startswith("KKT stationarity") for n in failed), failed
+    assert off["objective"] < solution.objective
+
+
+def test_marion2013_optimum_reached_by_two_starts_is_certified_and_a_perturbation_is_not(fmu_dir):
+    """The first two starts of marion2013_times reach the same optimum to 1e-6 (the later starts
+    of the file's six find a second, lower local optimum, J = -1.25533 against -1.25354); moving
+    pulse 4 1 % earlier (off its active gap to pulse 5, into the free interior) is refused."""
+    problem, solution, data = _two_starts_certified(load_problem(paths.PROBLEMS / "marion2013_times.toml"), fmu_dir)
+    moved = np.array(data["pulses"]["times"])
+    moved[3] *= 0.99
+    assert np.diff(moved).min() >= problem.min_interval - 1e-12  # still feasible: only optimality breaks
+    _moved_train_is_refused(problem, fmu_dir, solution, data, moved)
+
+
+def test_marion2009_optimum_reached_by_two_starts_is_certified_and_a_perturbation_is_not(fmu_dir):
+    """marion2009_times (Marion2009 at a 60 deg knee angle, a [model.parameters] override): two
+    starts to the same optimum to 1e-6, certified; pulse 2 1 % earlier (its gaps inactive) refused."""
+    problem = load_problem(paths.PROBLEMS / "marion2009_times.toml")
+    assert problem.parameters == {"theta": pytest.approx(np.pi / 3)}
+    problem, solution, data = _two_starts_certified(problem, fmu_dir)
+    moved = np.array(data["pulses"]["times"])
+    moved[1] *= 0.99
+    assert np.diff(moved).min() > problem.min_interval
+    _moved_train_is_refused(problem, fmu_dir, solution, data, moved)
+
+
+def test_cli_solves_checks_and_reports(fmu_dir, tmp_path):
     import json
     import subprocess
     import sys
 
+    from pypdf import PdfReader
+
+    from fatigue_opt.modelica import declaration
+
     cli = [sys.executable, "-m", "fatigue_opt.cli", "--fmu-dir", str(fmu_dir)]
     problem = paths.PROBLEMS / "veltink_current.toml"
-    done = subprocess.run([*cli, "solve", str(problem), "--out", str(tmp_path)], capture_output=True, text=True)
+    done = subprocess.run([*cli, "solve", str(problem), "--out", str(tmp_path), "--report", str(tmp_path / "r.pdf")],
+                          capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     checked = subprocess.run([*cli, "check", str(tmp_path / "result.json")], capture_output=True, text=True)
     assert checked.returncode == 0, checked.stderr
-    assert json.loads((tmp_path / "result.json").read_text())["certificate"]["verdict"] == "holds"
-    refused = subprocess.run([*cli, "solve", str(problem), "--out", str(tmp_path / "r"), "--report",
-                              str(tmp_path / "r.pdf")], capture_output=True, text=True)
-    assert refused.returncode == 2
-    assert refused.stderr.strip().startswith(f"error: --report {tmp_path / 'r.pdf'}: the report of an effort problem")
-    assert not (tmp_path / "r").exists()
+    data = json.loads((tmp_path / "result.json").read_text())
+    assert data["certificate"]["verdict"] == "holds"
+    # the report follows the declaration: the control, each declared state objective at T, J
+    text = " ".join(" ".join(page.extract_text().split()) for page in PdfReader(tmp_path / "r.pdf").pages)
+    declared = declaration("VeltinkRiener")
+    assert f"{declared.controls[0]} peaks at" in text and f"J = {data['objective']:.8g}" in text
+    for name in (o for o in declared.objectives if o in declared.states):
+        assert f"{name}(T) ({declared.unit(name) or '1'})" in text, name
+    assert "brain effort" not in text and "a/(b·c)" not in text  # nothing of ThreeCompartment's report

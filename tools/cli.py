@@ -70,13 +70,6 @@ def cmd_solve(args) -> int:
 
     problem = load_problem(args.problem)
     check_destinations(args.out, [args.report])
-    from fatigue_opt.solvers.effort import thesis_form
-
-    if args.report and problem.kind == "effort" and not thesis_form(problem):
-        print(f"error: --report {args.report}: the report of an effort problem draws ThreeCompartment's MA, MF, Muc "
-              f"and metrics a, b, c; a result on {problem.model} is solved and certified, not reported",
-              file=sys.stderr)
-        return EXIT_BAD_INPUT
     fmu_dir = _fmus(args)
     monitor = Monitor(report=_say)
     from fatigue_opt.certify import CertificateError  # run certifies: it imports fatigue_opt.certify anyway
@@ -228,7 +221,7 @@ def cmd_session(args) -> int:
 
     problem = load_session(args.problem)
     check_destinations(args.out, [args.report])
-    monitor = Monitor(report=_say)
+    monitor = Monitor(report=_say, every=0.0)  # a line per train (the trains take about a second each)
     with sigint_cancels(monitor):
         data = solve_session_to(problem, args.out, args.fmu_dir, monitor, say=_say, certify=args.certify)
     if args.report is not None:
@@ -293,6 +286,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--run", action="store_true", help="solve the problem at start")
     g.add_argument("--screenshot", type=Path, default=None, help="save a picture of the window and exit")
     g.add_argument("--result", type=Path, default=None, help="open a result file")
+    g.add_argument("--session", type=Path, default=None, metavar="DIR",
+                   help="open a session directory (fatigue-opt session --out DIR)")
     g.set_defaults(handler=cmd_gui)
     return p
 

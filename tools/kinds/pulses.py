@@ -2,12 +2,22 @@
 (amplitudes, widths, intensities), the objective a weighted sum of declared outputs at T."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 NAME = "pulses"
 FORM = "pulses"
 PLOTTED = ("F", "A", "tau1")  # the columns report.plotting.draw_pulses draws
-DISPLAY_SCALES = {("s", "ms"): 1000.0}  # (unit, displayUnit) -> factor: times are shown in ms
+# (unit, displayUnit) -> factor: times are shown in ms, angles in degrees
+DISPLAY_SCALES = {("s", "ms"): 1000.0, ("rad", "deg"): 180 / math.pi, ("rad/s", "deg/s"): 180 / math.pi}
+QUANTITY_DISPLAY = {"s": ("µs", 1e6)}  # per-pulse quantities in s (widths) are shown in microseconds
+
+
+def quantity_display(unit: str | None) -> tuple[str, float]:
+    """(unit shown, scale) of a per-pulse quantity declared in `unit`: widths in µs, the others
+    in their own unit ("" for a dimensionless one)."""
+    return QUANTITY_DISPLAY.get(unit or "", ("" if unit in (None, "", "1") else unit, 1.0))
 
 
 def parse(root, horizon, common: dict):
@@ -28,6 +38,12 @@ def to_dict(problem) -> dict:
         pulses["bounds"] = {name: list(pair) for name, pair in problem.bounds.items()}
     objective = ({"maximize": "F_final"} if problem.weights == {"F": 1.0}
                  else {"maximize": "weighted", "weights": dict(problem.weights)})
+    if problem.tracking is not None:
+        t = problem.tracking
+        objective["tracking"] = {"output": t.output, "weight": t.weight, "target_times": list(t.times),
+                                 "target_values": list(t.values)}
+    if problem.charge:
+        objective["charge"] = {"weight": problem.charge}
     return {"pulses": pulses, "objective_pulses": objective}
 
 
@@ -105,13 +121,27 @@ def problem_rows(data: dict) -> list[list[str]]:
 
     problem = data["problem"]
     pulses = problem["pulses"]
-    weights = problem["objective_pulses"].get("weights", {"F": 1.0})
+    table = problem["objective_pulses"]
+    weights = table.get("weights", {"F": 1.0})
     objective = " + ".join(f"{'' if w == 1 else f'{w:g}·'}{s}(T)" for s, w in weights.items())
+    if "tracking" in table:
+        t = table["tracking"]
+        times, values = t["target_times"], t["target_values"]
+        unit = declaration(problem["model"]["name"]).unit(t["output"])
+        unit = "" if unit in ("", "1") else f" {unit}"  # the target in the output's unit (N for F)
+        target = (f"{values[0]:g}{unit}" if len(set(values)) == 1 else
+                  "the line through " + ", ".join(f"({a:g} s, {v:g}{unit})" for a, v in zip(times, values)))
+        objective += (f" − {t['weight']:g}·∫ ({t['output']}(t) − {target})² dt over "
+                      f"[{times[0]:g}, {times[-1]:g}] s")
     controls = ", ".join(pulses["optimize"]) or "none (the train is simulated)"
     p = problem_from_dict(problem, "result")
-    boxes = ", ".join(f"{name} in [{low:g}, {high:g}]{'' if q.unit in ('', '1') else ' ' + q.unit}"
+    if p.charge:
+        unit, scale = quantity_display(p.charge_unit())  # a charge in s (amplitude times width) in µs
+        objective += (f" − {p.charge / scale:g}·Σ_i {'·'.join(declaration(p.model).pulse.quantities)} "
+                      f"({unit or '1'})")
+    boxes = ", ".join(f"{name} in [{scale * low:g}, {scale * high:g}]{' ' + unit if unit else ''}"
                       for name, q in declaration(p.model).pulse.quantities.items()
-                      for low, high in [p.quantity_bounds(q)])
+                      for low, high in [p.quantity_bounds(q)] for unit, scale in [quantity_display(q.unit)])
     return [["objective", f"maximize {objective}"], ["horizon", f"T = {problem['horizon']['t_final']:g} s"],
             ["pulses", f"n = {pulses['count']}, t_1 = 0, t_(i+1) − t_i ≥ I_m = {1000 * pulses['min_interval']:g} ms "
                        f"(also before T), {boxes}"],

@@ -148,7 +148,14 @@ def numbers_section(data: dict, baseline: dict | None) -> list:
     published_name = problem.get("meta", {}).get("published")
     from fatigue_opt.kinds import kind_of
 
-    if kind_of(data["model"]).NAME == "effort":
+    kind = kind_of(data["model"])
+    if kind.NAME == "effort" and not kind.thesis(data):  # the declared outputs at T, in their units
+        head = ["quantity", "this strategy"] + (["baseline"] if baseline else [])
+        rows = [head, ["objective J", _num(data["objective"], 8)] + ([_num(baseline["objective"], 8)] if baseline else [])]
+        for label, value, base, unit in kind.table_rows(data, baseline):
+            rows.append([f"{label} ({unit or '1'})", _num(value, 7)] + ([_num(base, 7)] if baseline else []))
+        note = "The weighted outputs are the FMU's running integrals at T; J = Σ w·x(T)."
+    elif kind.NAME == "effort":
         head = ["quantity", "this strategy"] + (["baseline"] if baseline else [])
         published = thesis_metrics(published_name) if published_name in THESIS_TABLE else None
         if published:
@@ -167,8 +174,12 @@ def numbers_section(data: dict, baseline: dict | None) -> list:
     else:
         head = ["quantity at T", "this train"] + (["baseline"] if baseline else [])
         rows = [head]
-        for name, unit, scale in (("F", "N", 1), ("CN", "1", 1), ("A", "N/s", 1), ("Km", "1", 1), ("tau1", "ms", 1000)):
-            row = [f"{name} ({unit})", _num(scale * data["final_state"][name], 7)]
+        from fatigue_opt.kinds.pulses import final_values
+
+        for name, unit, scale in final_values(data["model"]):  # the declared outputs, in their display units
+            if name not in data["final_state"]:
+                continue
+            row = [f"{name} ({unit or '1'})", _num(scale * data["final_state"][name], 7)]
             if baseline:
                 row.append(_num(scale * baseline["final_state"][name], 7))
             rows.append(row)
@@ -299,7 +310,7 @@ def _declared_source(model: str) -> tuple[str, str, str]:
     flat = flat_model(model)
     first = re.search(r"<p>(.*?)</p>", flat.documentation, re.S)
     source = html.unescape(re.sub(r"<[^>]+>", "", first.group(1))) if first else ""
-    return flat.description, " ".join(source.split()).rstrip("."), "the problem file's own"
+    return flat.description, " ".join(source.split()).rstrip(".:;,"), "the problem file's own"
 
 
 def write_problem_report(data: dict, path: Path, baseline: dict | None = None, command: str | None = None):

@@ -84,6 +84,37 @@ def _label(data: dict) -> str:
     return data["problem"]["meta"]["name"]
 
 
+def read_control(data: dict, baseline: dict | None = None) -> list[str]:
+    """The reading of a piecewise-constant control on a model other than ThreeCompartment: its
+    phases by level, and the weighted outputs at T, in the declaration's names and units."""
+    from fatigue_opt.kinds.effort import control_display
+    from fatigue_opt.modelica import declaration
+
+    declared = declaration(data["model"])
+    control, shown, scale = control_display(data["model"])
+    unit = f" {shown}" if shown else ""
+    edges, values = np.array(data["control"]["time"]), scale * np.array(data["control"]["value"])
+    if np.max(np.abs(values)) <= 1e-9:
+        lines = [f"The best strategy is {control} = 0 throughout: with these weights any {control} costs more "
+                 f"than it brings."]
+    else:
+        peak = int(np.argmax(values))
+        lines = [f"{control} peaks at {values[peak]:.4g}{unit} between {_t(edges[peak])} and {_t(edges[peak + 1])}."]
+        for phase in effort_phases(edges, values):
+            v = np.array(phase["values"])
+            level = "zero" if phase["level"] == "none" else f"{phase['level']} ({v.min():.4g} to {v.max():.4g}{unit})"
+            lines.append(f"From {_t(phase['start'])} to {_t(phase['end'])}: {control} {level}.")
+    weights = data["problem"]["objective"]["weights"]
+    final = data["final_state"]
+    shown_units = {name: declared.shown_unit(name) for name in weights}
+    terms = [f"{name}(T) = {final[name]:.6g}{'' if shown_units[name] in ('', '1') else ' ' + shown_units[name]} "
+             f"(weight {w:g})" for name, w in weights.items() if w]
+    lines.append("At the end: " + "; ".join(terms) + f"; J = {data['objective']:.8g}.")
+    if baseline is not None:
+        lines.append(f"The baseline ({_label(baseline)}) reaches J = {baseline['objective']:.8g}.")
+    return lines
+
+
 def read_pulses(data: dict, baseline: dict | None = None) -> list[str]:
     problem = data["problem"]
     T, gap = problem["horizon"]["t_final"], problem["pulses"]["min_interval"]
@@ -124,12 +155,34 @@ def read_pulses(data: dict, baseline: dict | None = None) -> list[str]:
         B = baseline["final_state"]
         lines.append(f"The baseline ({_label(baseline)}) ends at F = {B['F']:.5g} N: "
                      f"{'+' if F['F'] >= B['F'] else ''}{F['F'] - B['F']:.4g} N with this train.")
+    lines += _weighted_lines(data, baseline)
     return lines
+
+
+def _weighted_lines(data: dict, baseline: dict | None) -> list[str]:
+    """The outputs other than F that the objective weights (Marion 2013's knee angle), at T in
+    their display units, against the baseline's."""
+    from fatigue_opt.kinds.pulses import final_values
+
+    weights = data["problem"].get("objective_pulses", {}).get("weights") or {}
+    shown = {name: (unit, scale) for name, unit, scale in final_values(data["model"])}
+    terms = []
+    for name, w in weights.items():
+        if not w or name == "F" or name not in shown:
+            continue
+        unit, scale = shown[name]
+        unit = "" if unit in ("", "1") else f" {unit}"
+        term = f"{name}(T) = {scale * data['final_state'][name]:.5g}{unit} (weight {w:g}"
+        if baseline is not None:
+            term += f"; the baseline {scale * baseline['final_state'][name]:.5g}{unit}"
+        terms.append(term + ")")
+    return ["The objective weighs " + "; ".join(terms) + "."] if terms else []
 
 
 def _quantity_lines(data: dict) -> list[str]:
     """One line per pulse quantity beyond the amplitudes (widths, intensities): where it lies
     within its bounds, and whether the optimizer moved it."""
+    from fatigue_opt.kinds.pulses import quantity_display
     from fatigue_opt.modelica import declaration
     from fatigue_opt.problems import problem_from_dict
 
@@ -140,11 +193,14 @@ def _quantity_lines(data: dict) -> list[str]:
             continue
         values = np.array(data["pulses"][name])
         low, high = problem.quantity_bounds(quantity)
-        unit = "" if quantity.unit in ("", "1") else f" {quantity.unit}"
+        shown, scale = quantity_display(quantity.unit)
+        unit = f" {shown}" if shown else ""
         state = "optimized" if name in problem.optimize and data["status"] != "evaluated" else "fixed"
-        if np.all(values >= high - 1e-9 * (high - low)):
+        at_high, at_low = np.all(values >= high - 1e-9 * (high - low)), np.all(values <= low + 1e-9 * (high - low))
+        values, low, high = scale * values, scale * low, scale * high
+        if at_high:
             lines.append(f"All {name} sit at their upper bound, {high:.4g}{unit} ({state}).")
-        elif np.all(values <= low + 1e-9 * (high - low)):
+        elif at_low:
             lines.append(f"All {name} sit at their lower bound, {low:.4g}{unit} ({state}).")
         else:
             lines.append(f"The {name} ({state}) range from {values.min():.4g} to {values.max():.4g}{unit}, "

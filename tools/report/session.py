@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
+from matplotlib.ticker import MaxNLocator
 from reportlab.lib.units import cm
 from reportlab.platypus import Image, KeepTogether, Spacer
 
@@ -36,15 +37,19 @@ def draw_task(fig, data: dict):
         top.plot(index, [min(t["checks"]) for t in trains], label=name, **style)
         bottom.plot(index, [t["end_state"]["A"] for t in trains], **style)
     top.axhline(target, **BASELINE_STYLE, label=f"task: F ≥ {target:g} N")
-    top.set_ylabel("least F in window (N)")
-    top.legend(fontsize=6.5, loc="lower left")
+    top.set_ylabel("least F in the\nhold window (N)")
+    top.legend(fontsize=6.5, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, frameon=False)
     bottom.set_ylabel("A after rest (N/s)")
     bottom.set_xlabel("train")
+    bottom.xaxis.set_major_locator(MaxNLocator(integer=True))  # trains are counted: no tick at 1.5
     fig.tight_layout()
 
 
 def draw_fatigue(fig, data: dict):
-    axes = fig.subplots(1, 3)
+    """A, Km and tau1 after each rest, one line per strategy; the legend in a row of its own
+    above the three plots (inside the A plot it hid the lines)."""
+    grid = fig.add_gridspec(2, 3, height_ratios=[1, 7])
+    axes = [fig.add_subplot(grid[1, j]) for j in range(3)]
     for k, (name, trains) in enumerate(_runs(data)):
         if not trains:
             continue
@@ -56,7 +61,10 @@ def draw_fatigue(fig, data: dict):
         ax.set_title(f"{state} ({unit})", fontsize=8)
         ax.set_xlabel("session time (s)", fontsize=7)
         ax.tick_params(labelsize=6.5)
-    axes[0].legend(fontsize=5.5)
+    key = fig.add_subplot(grid[0, :])
+    key.axis("off")
+    handles, labels = axes[0].get_legend_handles_labels()
+    key.legend(handles, labels, fontsize=6.5, loc="center", ncol=len(labels), frameon=False)
     fig.tight_layout()
 
 
@@ -71,8 +79,11 @@ def draw_raster(fig, data: dict):
     fig.colorbar(points, ax=ax, label="amplitude η")
     start, end = data["problem"]["window"]
     ax.axvspan(start, end, color="0.9", zorder=0, label="hold window")
+    on = data["problem"]["on"]
+    ax.set_xlim(-0.02 * on, 1.02 * on)  # the whole train, also where no pulse is given
     ax.set_xlabel("time in the train (s)")
     ax.set_ylabel("train")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.invert_yaxis()
     ax.legend(fontsize=6.5, loc="lower right")
     fig.tight_layout()

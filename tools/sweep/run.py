@@ -18,6 +18,7 @@ import os
 import signal
 import threading
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -32,6 +33,15 @@ from fatigue_opt.sweep.table import row_of, write_table
 from fatigue_opt.sweep.worker import control_of, solve_point, sources_digest
 
 POINTS = "points"
+# Our own LocalCluster has no dashboard, so nobody reads what Dask samples for one, and its
+# periodic work competes with the solves for the GIL and the cores (idle, 1 worker: 5.5 % of a
+# core in this process and 3.2 % in the worker with Dask's defaults, 0.8 % and 0.5 % with these).
+QUIET_CLUSTER = {
+    "distributed.worker.profile.enabled": False,  # the statistical profiler: a GIL grab every 10 ms
+    "distributed.admin.tick.interval": "1s",  # the event loop's health check (20 ms); it warns after 3 s
+    "distributed.admin.system-monitor.interval": "5s",  # the dashboard's CPU/memory/disk samples (500 ms)
+    "distributed.worker.memory.monitor-interval": "1s",  # the memory limit's check (100 ms)
+}
 
 
 @dataclass
@@ -75,12 +85,14 @@ def _stored_control(out: Path, point) -> dict | None:
 def open_client(scheduler: str | None, workers: int | None):
     """A Dask client: to `scheduler`, or to a new LocalCluster of one single-threaded worker
     process per core (the FMU solves hold the GIL)."""
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
         return Client(scheduler, timeout="30s"), None
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
+    with dask.config.set(QUIET_CLUSTER):
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=40)
     return Client(cluster), cluster
 
 
@@ -114,11 +126,18 @@ def run_study(study: Study, out: Path, fmu_dir: Path | None = None, scheduler: s
     if own:
         client, cluster = open_client(scheduler, workers)
     futures = {}
+    plugin = None
     try:
         run.workers = len(client.scheduler_info(n_workers=-1)["workers"])
-        # on every worker at once (keyed by a hash of its content): a blob held by one worker
-        # would draw every point there, the scheduler preferring the data's place
-        blob = client.scatter(content, broadcast=True)
+        from fatigue_opt.sweep.plugin import FMUPlugin
+
+        # a token per run in the plugin's name (removed at the end: two runs on one cluster do not
+        # unregister each other's) and in every task's key (a rerun on one client never meets a
+        # key that the previous run is still releasing)
+        token = uuid.uuid4().hex[:8]
+        name = f"fatigue-opt-fmu-{sha[:16]}-{token}"
+        client.register_plugin(FMUPlugin(study.base.model, content, sha), name=name)
+        plugin = name
         digest = sources_digest()
         needed = {parent for index, parent in parents.items() if parent is not None and index not in done}
         shipped = {}  # index -> future or dict of what a child needs of its parent
@@ -129,12 +148,12 @@ def run_study(study: Study, out: Path, fmu_dir: Path | None = None, scheduler: s
                     shipped[index] = _stored_control(out, point)
                 continue
             parent = parents[index]
-            future = client.submit(solve_point, problem_to_dict(point.problem), point.problem.source, digest,
-                                   blob, sha, shipped.get(parent) if parent is not None else None, command,
-                                   key=f"point-{point.hash[:24]}-{index}", pure=False)
+            future = client.submit(solve_point, problem_to_dict(point.problem), point.problem.source, digest, sha,
+                                   shipped.get(parent) if parent is not None else None, command,
+                                   key=f"point-{point.hash[:24]}-{index}-{token}", pure=False)
             futures[future] = point
             if index in needed:
-                shipped[index] = client.submit(control_of, future, key=f"control-{point.hash[:24]}-{index}",
+                shipped[index] = client.submit(control_of, future, key=f"control-{point.hash[:24]}-{index}-{token}",
                                                pure=False)
         for future in _completed(list(futures)):
             point = futures.pop(future)
@@ -156,6 +175,8 @@ def run_study(study: Study, out: Path, fmu_dir: Path | None = None, scheduler: s
     finally:
         for future in futures:
             future.cancel()
+        if plugin is not None:
+            _unregister(client, plugin)
         if own:
             client.close()
             if cluster is not None:
@@ -164,6 +185,13 @@ def run_study(study: Study, out: Path, fmu_dir: Path | None = None, scheduler: s
         write_table(study, out)
     progress.finish()
     return run
+
+
+def _unregister(client, name: str):
+    try:
+        client.unregister_worker_plugin(name)
+    except Exception:  # a lost scheduler or worker: nothing to clean up there
+        pass
 
 
 def _completed(futures: list):
