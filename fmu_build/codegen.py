@@ -25,8 +25,10 @@ FROZEN_READERS = ("ode", "alg", "jvp", "vjp", "state_checks")  # take fz as thei
 TYPE_CODES = {"Real": 0, "Integer": 1, "Boolean": 2}  # VariableInfo.type (fmu_model.h)
 
 
-def model_functions(layout: Layout) -> list[ca.Function]:
-    """The CasADi functions the runtime calls, in FUNCTION_NAMES order (see fmu_model.h)."""
+def model_functions(layout: Layout, freeze: bool = True) -> list[ca.Function]:
+    """The CasADi functions the runtime calls, in FUNCTION_NAMES order (see fmu_model.h).
+    freeze=False: ode, alg, jvp, vjp and state_checks as written, without fz, and no frozen
+    function (the reference of tests/test_frozen_work.py)."""
     m = layout.model
     prefix = layout.identifier
     args = [m.t, m.x, m.u, m.p, m.r, m.d]
@@ -56,6 +58,8 @@ def model_functions(layout: Layout) -> list[ca.Function]:
         "discrete": (args + [m.m, m.init], [m.d_next, m.m_next]),
         "discrete_start": (args, [m.m_start]),
     }
+    if not freeze:
+        return [ca.Function(f"{prefix}_{name}", *definitions[name]) for name in FUNCTION_NAMES if name != "frozen"]
     # the work that changes only at events, once per event (frozen.py)
     freezer = Freezer(m.t, ca.vertcat(m.p, m.r, m.d))
     outputs = [e for name in FROZEN_READERS for e in definitions[name][1]]

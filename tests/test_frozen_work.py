@@ -89,3 +89,73 @@ def test_the_shared_factor_is_refreshed_before_it_leaves_the_range_of_doubles(tm
     h.free()
     exact = 0.1 * (math.exp((81.0 - 80.0) / 0.1) - math.exp(-800.0))  # 2202.55 (units of x)
     assert x == pytest.approx(exact, rel=1e-7)
+
+
+def generated(model: str):
+    """The functions the FMU is compiled from (codegen.model_functions), with and without the pass."""
+    from fatigue_opt.build.codegen import FUNCTION_NAMES, FROZEN_READERS, model_functions
+    from fatigue_opt.build.layout import make_layout
+
+    layout = make_layout(explicit_model(model), "M")
+    after = dict(zip(FUNCTION_NAMES, model_functions(layout)))
+    before = dict(zip([n for n in FUNCTION_NAMES if n != "frozen"], model_functions(layout, freeze=False)))
+    return layout.model, before, after, FROZEN_READERS
+
+
+def _trains(em, rng):
+    """Parameter vectors: the defaults (slots past n and past the experiment masked), R0 following
+    Km where the model has R0_coupled, and all nMax slots in use over 0.4 s."""
+    names = [v.name for v in em.parameters]
+    p = np.array([v.start for v in em.parameters], dtype=float)
+    out = [("defaults", p)]
+    if "R0_coupled" in names:
+        q = p.copy()
+        q[names.index("R0_coupled")] = 1.0
+        out.append(("R0_coupled", q))
+    slots = [i for i, name in enumerate(names) if name.startswith("t_pulse[")]
+    q = p.copy()
+    q[names.index("n")] = len(slots)
+    q[slots] = np.sort(rng.uniform(0.0, 0.4, len(slots)))
+    out.append(("all slots", q))
+    return out
+
+
+@pytest.mark.parametrize("model", sorted(EXPS))
+def test_every_generated_function_keeps_its_values_and_stays_finite_on_masked_slots(model):
+    """ode, alg, jvp, vjp and state_checks as compiled, against the same functions without the
+    pass, with fz from frozen(te, p, r, d) at the last event te or up to 5 s before t (a shared
+    factor up to exp(250)); no NaN or inf where the unrewritten functions have none."""
+    em, before, after, readers = generated(model)
+    rng = np.random.default_rng(3)
+    events = ca.Function("tau", [em.p], [em.tau])
+    nx, nu, nz = em.x.numel(), em.u.numel(), em.z.numel()
+    x0 = np.array([v.start if v.start is not None else 0.0 for v in em.states])
+    u0 = np.array([v.start or 0.0 for v in em.inputs])
+    for label, p in _trains(em, rng):
+        tau = events(p).full().ravel()
+        for k in range(12):
+            t = rng.uniform(0.0, 0.45)
+            r = (t >= tau).astype(float)
+            last = max([0.0] + [s for s in tau if s <= t])
+            te = last if k % 3 else last + (t - last) * rng.uniform(0.0, 1.0)  # refreshed between events
+            if k % 4 == 3:  # a long continuous stretch: t up to 5 s after te, relations unchanged
+                t += rng.uniform(0.0, 5.0)
+                r = (t >= tau).astype(float)
+                te = max([last] + [s for s in tau if s <= t])
+            x = x0 * rng.uniform(0.8, 1.2, nx) + rng.uniform(0.0, 1.0, nx)
+            u = u0 + rng.uniform(0.0, 1.0, nu)
+            fz, rate = after["frozen"](te, p, r, [])
+            assert np.all(np.isfinite(rate.full()))
+            extra = {"ode": [], "alg": [], "state_checks": [],
+                     "jvp": [rng.normal(size=nx), rng.normal(size=nu)],
+                     "vjp": [rng.normal(size=nx), rng.normal(size=nz)]}
+            for name in readers:
+                a = before[name].call([t, x, u, p, r, [], *extra[name]])
+                b = after[name].call([t, x, u, p, r, [], *extra[name], fz])
+                for ai, bi in zip(a, b):
+                    ai, bi = ai.full().ravel(), bi.full().ravel()
+                    assert np.all(np.isfinite(ai)), (label, name)
+                    assert np.all(np.isfinite(bi)), (label, name, t, te)
+                    scale = np.max(np.abs(ai)) if ai.size else 0.0
+                    np.testing.assert_allclose(bi, ai, rtol=1e-12, atol=1e-13 * scale,
+                                               err_msg=f"{model} {label} {name} t={t} te={te}")
