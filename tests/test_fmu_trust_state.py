@@ -124,11 +124,21 @@ def test_a_parameter_outside_its_range_is_refused(ding):
 def test_an_event_time_that_does_not_follow_from_the_parameters_is_refused(ding):
     blob = serialized(ding)
     values = struct.unpack(f"<{(len(blob) - VALUES) // 8}d", blob[VALUES:])
-    tau = len(values) - 5 - 40  # the event times are the last 40 entries of the data block
+    tau = len(values) - 5 - 2 - 40  # the 40 event times, then the frozen work's (te, valid), then k1
     assert values[tau + 2] == pytest.approx(0.10)  # the third pulse
     at = VALUES + 8 * (tau + 2)
     blob[at:at + 8] = struct.pack("<d", 0.3)
     expect_refused(ding, reseal(blob), "event time 0.3")
+
+
+def test_an_invalid_flag_of_the_frozen_work_is_refused(ding):
+    """The last entry of the data block (before the 5 values of k1) says whether the frozen work
+    (fmu_build/frozen.py) was valid: 0 or 1."""
+    blob = serialized(ding)
+    at = len(blob) - 8 * (5 + 1)
+    assert struct.unpack("<d", blob[at:at + 8])[0] == 1.0  # valid after the step to 0.12
+    blob[at:at + 8] = struct.pack("<d", 0.5)
+    expect_refused(ding, reseal(blob), "invalid flag")
 
 
 def test_another_version_is_refused(ding):
