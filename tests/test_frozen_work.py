@@ -159,3 +159,91 @@ def test_every_generated_function_keeps_its_values_and_stays_finite_on_masked_sl
                     scale = np.max(np.abs(ai)) if ai.size else 0.0
                     np.testing.assert_allclose(bi, ai, rtol=1e-12, atol=1e-13 * scale,
                                                err_msg=f"{model} {label} {name} t={t} te={te}")
+
+
+def _run(h: Harness, t0: float, t1: float, step: float = 0.01) -> np.ndarray:
+    rows, t = [], t0
+    while t < t1 - 1e-12:
+        h.step(t, step)
+        t += step
+        rows.append(h.get("CN", "F", "Es"))
+    return np.array(rows)
+
+
+def _fresh(path, names=(), values=()) -> np.ndarray:
+    h = Harness(path, "CS", name="fresh")
+    h.setup_and_init(tolerance=1e-10, stop=0.4)
+    if names:
+        h.set_values(list(names), list(values))
+    h.fmu.exitInitializationMode()
+    rows = _run(h, 0.0, 0.4)
+    h.free()
+    return rows
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_frozen_work_follows_reset_and_parameters_set_in_initialization_and_between_steps(fmu, version):
+    """The FMU's frozen values (fz) are recomputed after a reset, after a parameter set in
+    Initialization Mode and after a tunable amplitude set between Co-Simulation steps: the same
+    values as a fresh instance given the parameter from the start."""
+    path = fmu("DingForceFatigue", version)
+    default = _fresh(path)
+    h = Harness(path, "CS")
+    h.init(tolerance=1e-10, stop=0.4)
+    assert np.array_equal(_run(h, 0.0, 0.4), default)
+    h.fmu.reset()
+    h.setup_and_init(tolerance=1e-10, stop=0.4)
+    h.set_values(["t_pulse[3]"], [0.12])  # was 0.10
+    h.fmu.exitInitializationMode()
+    moved = _run(h, 0.0, 0.4)
+    assert np.array_equal(moved, _fresh(path, ["t_pulse[3]"], [0.12]))
+    assert np.max(np.abs(moved[:, 1] - default[:, 1])) > 1.0  # the move did act (F, N)
+    h.fmu.reset()
+    h.init(tolerance=1e-10, stop=0.4)
+    assert np.array_equal(_run(h, 0.0, 0.4), default)  # and the reset undid it
+
+    # a coming pulse's amplitude (pulse 5 at 0.2 s) changed between steps (the FMU refuses to
+    # change a pulse that fired): it acts as if given from the start
+    h.fmu.reset()
+    h.init(tolerance=1e-10, stop=0.4)
+    early = _run(h, 0.0, 0.17)
+    h.set_values(["eta[5]"], [0.5])
+    late = _run(h, 0.17, 0.4)
+    h.free()
+    reference = _fresh(path, ["eta[5]"], [0.5])
+    np.testing.assert_allclose(np.vstack([early, late]), reference, rtol=1e-8, atol=1e-9)
+    assert np.max(np.abs(late[:, 1] - default[early.shape[0]:, 1])) > 1.0
+
+
+TUNABLE = '''  parameter Real k(unit="1") = 1 "gain, tunable";
+  parameter Real T1(unit="s") = 0.5 "time constant";
+  output Real x(start=0, fixed=true) "integral of k*exp(-t/T1)";
+equation
+  der(x) = k*exp(-time/T1);
+  annotation(__FatigueOpt(tunable={"k"}));'''
+
+
+def test_a_tunable_parameter_set_between_steps_acts_at_once(tmp_path):
+    """k*exp(-t/T1) folds to (k*exp(-te/T1)) * exp(-(t - te)/T1) with the first factor frozen:
+    a k set between Co-Simulation steps (no event follows) must refresh it, and a restored FMU
+    state brings back the frozen values of its own k. Closed form of x."""
+    built = build_package(package(tmp_path, TUNABLE), tmp_path / "out")
+    for path in (b.path for b in built):
+        h = Harness(path, "CS")
+        h.init(tolerance=1e-10, stop=2.0)
+        for t in np.arange(0.0, 1.0, 0.1):
+            h.step(float(t), 0.1)
+        state = (h.fmu.getFMUstate if h.version == 2 else h.fmu.getFMUState)()
+        h.set_values(["k"], [3.0])
+        for t in np.arange(1.0, 2.0, 0.1):
+            h.step(float(t), 0.1)
+        changed = float(h.get("x")[0])
+        (h.fmu.setFMUstate if h.version == 2 else h.fmu.setFMUState)(state)  # k = 1 again
+        assert h.get("k") == [1.0]
+        for t in np.arange(1.0, 2.0, 0.1):
+            h.step(float(t), 0.1)
+        kept = float(h.get("x")[0])
+        h.free()
+        e1, e2 = math.exp(-1.0 / 0.5), math.exp(-2.0 / 0.5)
+        assert changed == pytest.approx(0.5 * (1 - e1) + 3.0 * 0.5 * (e1 - e2), rel=1e-8)
+        assert kept == pytest.approx(0.5 * (1 - e2), rel=1e-8)
