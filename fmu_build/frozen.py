@@ -20,7 +20,11 @@ order; only the frozen parts are computed elsewhere).
 Numerics: the runtime refreshes fz (te = t) when |alpha*(t - te)| > FOLD_HORIZON for some
 slope, so the shared factor stays within exp(+-FOLD_HORIZON); exp(a(te)) overflows only where
 the expression as written overflows at te (masked terms, such as a pulse slot not in use, are
-masked in the coefficients as they were).
+masked in the coefficients as they were). A mask folds into the coefficients only where the
+masked monomials are products of inputs and shared exponentials, finite everywhere; a masked
+value such as sqrt(t - t_i) or log(t - t_i), inf or NaN where masked, keeps its branch (0*NaN is
+NaN). Where the factor exp(a(te)) leaves the range of doubles and the expression does not, the
+result differs only below exp(-FOLD_HORIZON) of the largest double in magnitude (underflow).
 """
 from __future__ import annotations
 
@@ -121,6 +125,14 @@ class Freezer:
             return node.poly
         return {(self._atom_of(node),): ca.SX(1)}
 
+    @staticmethod
+    def _finite(atom: _Node) -> bool:
+        """Finite wherever the expression is evaluated: an input (state, input, seed, time) or a
+        shared exp(alpha*(t - te)) (within exp(+-FOLD_HORIZON)). A mask folded into the
+        coefficients multiplies the atoms by a coefficient 0; other atoms (sqrt(t - t_i), ...) may
+        be inf or NaN where masked, and 0*inf is NaN: their mask stays a branch."""
+        return atom.op is None or atom.op == "exp"
+
     def _shared_exp(self, alpha: ca.SX) -> _Node:
         """exp(alpha*(t - te)), one per slope."""
         key = str(alpha)
@@ -167,7 +179,10 @@ class Freezer:
         if op == ca.OP_IF_ELSE_ZERO:
             if not args[0].frozen:
                 return None
-            return {m: ca.SX.binary(ca.OP_IF_ELSE_ZERO, args[0].fexpr, c) for m, c in self._poly_of(args[1]).items()}
+            p = self._poly_of(args[1])
+            if not all(self._finite(self.atoms[a]) for m in p for a in m):
+                return None  # a masked value may be inf or NaN where masked: it stays behind the branch
+            return {m: ca.SX.binary(ca.OP_IF_ELSE_ZERO, args[0].fexpr, c) for m, c in p.items()}
         if op == ca.OP_DIV:
             if not args[1].frozen:
                 return None

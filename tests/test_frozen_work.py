@@ -247,3 +247,17 @@ def test_a_tunable_parameter_set_between_steps_acts_at_once(tmp_path):
         e1, e2 = math.exp(-1.0 / 0.5), math.exp(-2.0 / 0.5)
         assert changed == pytest.approx(0.5 * (1 - e1) + 3.0 * 0.5 * (e1 - e2), rel=1e-8)
         assert kept == pytest.approx(0.5 * (1 - e2), rel=1e-8)
+
+
+def test_a_masked_value_that_is_nan_where_masked_keeps_its_branch():
+    """if time >= T0 then sqrt(time - T0)*exp(-(time - T0))*x else 0: before T0 the masked
+    sqrt is NaN. Folding the mask into the frozen coefficient (0) would make it 0*NaN = NaN."""
+    t, x, t0, r = (ca.SX.sym(n) for n in ("t", "x", "T0", "r"))
+    expr = ca.if_else(r, ca.sqrt(t - t0) * ca.exp(-(t - t0)) * x, 0)
+    freezer = Freezer(t, ca.vertcat(t0, r))
+    fz, (new,), fz_values, _ = freezer.finish([freezer.rewrite(x, expr)])
+    after = ca.Function("after", [t, x, t0, r, fz], [new])
+    frozen = ca.Function("frozen", [freezer.te, t0, r], [fz_values])
+    assert float(after(0.2, 2.0, 0.5, 0.0, frozen(0.0, 0.5, 0.0))) == 0.0
+    exact = math.sqrt(0.2) * math.exp(-0.2) * 2.0
+    assert float(after(0.7, 2.0, 0.5, 1.0, frozen(0.5, 0.5, 1.0))) == pytest.approx(exact, rel=1e-15)
