@@ -3,6 +3,7 @@ a failed start among several, and a single pulse asked to move."""
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -116,8 +117,14 @@ def test_a_long_train_survives_the_crossed_probes_of_slsqp(fmu_dir, tmp_path, mo
     monkeypatch.setattr(pulses, "in_time_order", spy)
     solution = solve(load_problem(path), fmu_dir)
     assert any(crossed)
-    assert solution.status == "failed" and solution.solver["failed_starts"] == [
-        "start 1: SLSQP ended on an infeasible train (a gap 0.000393 s below min_interval): Iteration limit reached"]
+    # where SLSQP stands after 15 iterations on this ill-conditioned train follows the last bits of
+    # the finite-difference gradients (steps of 1 us): the shortfall itself is not pinned, only that
+    # it is one (beyond the repair of the final train, at most the whole min_interval)
+    assert solution.status == "failed" and len(solution.solver["failed_starts"]) == 1
+    found = re.fullmatch(r"start 1: SLSQP ended on an infeasible train \(a gap (\S+) s below min_interval\): "
+                         r"Iteration limit reached", solution.solver["failed_starts"][0])
+    assert found, solution.solver["failed_starts"]
+    assert pulses.REPAIR_LIMIT * 10.0 < float(found.group(1)) <= 0.001
     times = np.array(solution.pulses["times"])  # the problem's own (feasible) train is kept
     assert times.tolist() == [0.25 * i for i in range(40)]
     assert solution.objective == pytest.approx(reference_force(times, [1.0] * 40, 10.0), rel=1e-7)
