@@ -353,7 +353,13 @@ class PulseSteps:
 
     def optimize(self, shooting: PulseShooting, problem: PulseProblem, monitor: Monitor,
                  history: list[float]) -> Outcome:
-        times, values, value, status, message, info = _multistart(shooting, problem, monitor, history)
+        from threadpoolctl import threadpool_limits
+
+        # the adjoint's algebra is many small matrices: BLAS threads only spin on the other core
+        # (32 pulses: 34 s of CPU in 18 s of wall time), and they would compete with the starts'
+        # processes, which inherit the limit
+        with threadpool_limits(limits=1, user_api="blas"):
+            times, values, value, status, message, info = _multistart(shooting, problem, monitor, history)
         return Outcome((times, values), value, status, message, info)
 
     def sample(self, shooting: PulseShooting, problem: PulseProblem, outcome: Outcome) -> Sample:
