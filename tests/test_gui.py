@@ -15,7 +15,7 @@ from PySide6.QtCore import QSettings, Qt, QTimer  # noqa: E402
 
 from fatigue_opt.gui.main_window import MainWindow  # noqa: E402
 from fatigue_opt import paths  # noqa: E402
-from fatigue_opt.problems import load_problem, problem_to_dict  # noqa: E402
+from fatigue_opt.problems import dumps_toml, load_problem, problem_to_dict  # noqa: E402
 
 RUN_TIMEOUT = 120_000  # ms
 GIVEN_FMUS = os.environ.get("FATIGUE_OPT_TEST_FMUS")  # test_gui_xserver.py's child run reuses the parent's FMUs
@@ -47,6 +47,17 @@ def type_into(qtbot, edit, text: str):
     edit.selectAll()
     qtbot.keyClick(edit, Qt.Key.Key_Delete)
     qtbot.keyClicks(edit, text)
+
+
+def long_pulse_problem(tmp_path) -> Path:
+    """bakir_times_amplitudes with 24 pulses over 1.2 s: its six starts take seconds, so that a
+    Cancel lands inside the run (the 8-pulse train's end in a fraction of a second)."""
+    from dataclasses import replace
+
+    problem = replace(load_problem(paths.PROBLEMS / "bakir_times_amplitudes.toml"), count=24, t_final=1.2, times=None)
+    path = tmp_path / "long_train.toml"
+    path.write_text(dumps_toml(problem_to_dict(problem)))
+    return path
 
 
 def run_and_wait(qtbot, window) -> dict:
@@ -87,8 +98,8 @@ def test_pulse_form_checks_feasibility(qtbot, window):
     assert "infeasible" in window.form.status.text() and not window.run_button.isEnabled()
 
 
-def test_cancel_stops_the_run_promptly_and_keeps_the_best_point(qtbot, window):
-    window.open_problem(paths.PROBLEMS / "bakir_times_amplitudes.toml")
+def test_cancel_stops_the_run_promptly_and_keeps_the_best_point(qtbot, window, tmp_path):
+    window.open_problem(long_pulse_problem(tmp_path))
     with qtbot.waitSignal(window.run_finished, timeout=RUN_TIMEOUT) as done:
         qtbot.mouseClick(window.run_button, Qt.MouseButton.LeftButton)
         qtbot.waitUntil(lambda: len(window.history) >= 2, timeout=RUN_TIMEOUT)

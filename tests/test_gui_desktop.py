@@ -120,8 +120,10 @@ def test_edit_with_the_keyboard_run_with_ctrl_r_and_the_status_bar_shows_time_an
     assert window.actions["run"].isEnabled() and not window.actions["cancel"].isEnabled()
 
 
-def test_escape_cancels_a_run_and_keeps_the_best_point(qtbot, window):
-    window.open_problem(paths.PROBLEMS / "bakir_times_amplitudes.toml")
+def test_escape_cancels_a_run_and_keeps_the_best_point(qtbot, window, tmp_path):
+    from test_gui import long_pulse_problem
+
+    window.open_problem(long_pulse_problem(tmp_path))
     with qtbot.waitSignal(window.run_finished, timeout=RUN_TIMEOUT) as done:
         press(qtbot, window, Qt.Key.Key_R, CTRL)
         qtbot.waitUntil(lambda: len(window.history) >= 2, timeout=RUN_TIMEOUT)
