@@ -120,7 +120,7 @@ def slsqp_python(initial, t_final=0.4, gap=0.010):
     def gaps(z):
         return np.diff(np.concatenate([[0.0], z, [t_final]])) - gap
 
-    result = minimize(lambda z: -ding_final_force(np.concatenate([[0.0], z])), z0, method="SLSQP",
+    result = minimize(lambda z: -ding_final_force(np.concatenate([[0.0], z]), t_final), z0, method="SLSQP",
                       constraints=[{"type": "ineq", "fun": gaps}], bounds=[(0.0, t_final)] * (n - 1),
                       options={"maxiter": 200, "ftol": 1e-10})
     return {"F": -float(result.fun), "time": time.perf_counter() - started, "status": result.message,
