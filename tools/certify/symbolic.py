@@ -15,10 +15,10 @@ from fatigue_opt.certify.conditions import CertificateError
 
 # A failing integration raises (one line for the user); CasADi and SUNDIALS print nothing.
 # Adams (orders up to 12) with Newton iterations, not BDF (orders up to 5): at rtol 1e-12 the
-# models' dynamics (decay rates 0.01 to 50 /s over segments of 1 ms to 1 s) are not stiff, and the
-# higher order takes fewer steps: the j1 certificate 1.52 s -> 0.57 s and its agreement 2.3e-10
-# -> 1.1e-10, bakir_times 0.81 s -> 0.33 s and 1.3e-10 -> 4.8e-11 (Newton keeps it converging
-# where a model is stiffer).
+# accuracy, not stability, limits the step on these models, and the higher order takes fewer
+# steps: the j1 certificate 1.52 s -> 0.57 s and its agreement 2.3e-10 -> 1.1e-10, bakir_times
+# 0.81 s -> 0.33 s and 1.3e-10 -> 4.8e-11 (Newton iterations, not functional ones, where a
+# model is stiffer). The trust tests of every model and problem kind pass unchanged with it.
 INTEGRATOR = {"abstol": 1e-13, "reltol": 1e-12, "max_num_steps": 200000, "show_eval_warnings": False,
               "disable_internal_warnings": True, "linear_multistep_method": "adams",
               "nonlinear_solver_iteration": "newton"}
