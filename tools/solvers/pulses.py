@@ -525,6 +525,14 @@ def _forked_start(index: int, times0, values0: dict):
     return outcome, history, shooting.evaluations - before
 
 
+def _parent_hears_ctrl_c():
+    """A start process ignores SIGINT: Ctrl-C reaches the whole process group, and the parent's
+    monitor (sigint_cancels) ends the processes; each would otherwise say "interrupted" too."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, history: list[float],
                          workers: int) -> list[tuple]:
     """The starts in forked processes, each on its copy of the open FMU instance. The monitor
@@ -545,7 +553,7 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
             monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
 
     try:
-        with context.Pool(workers) as pool:
+        with context.Pool(workers, initializer=_parent_hears_ctrl_c) as pool:
             jobs = [pool.apply_async(_forked_start, (index, times0, values0)) for index, times0 in enumerate(starts)]
             while len(done) < len(jobs) and not monitor.cancelled:
                 jobs[min(set(range(len(jobs))) - set(done))].wait(0.02)
