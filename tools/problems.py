@@ -19,6 +19,7 @@ import math
 import reprlib
 import tomllib
 from dataclasses import asdict, dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -242,14 +243,20 @@ class PulseProblem:
         declare is fixed by the protocol); `values`: name -> one value per pulse."""
         import numpy as np
 
-        from fatigue_opt.modelica import declaration
-
-        names = list(declaration(self.model).pulse.quantities)
+        names = self._quantity_names
         if not self.charge:
             return self.count_cost(), {name: np.zeros(self.count) for name in names}
         columns = np.array([np.asarray(values[name], float) for name in names])
         gradient = {name: -self.charge * np.prod(np.delete(columns, k, axis=0), axis=0) for k, name in enumerate(names)}
         return float(-self.charge * np.prod(columns, axis=0).sum()) + self.count_cost(), gradient
+
+    @cached_property
+    def _quantity_names(self) -> tuple[str, ...]:
+        """The model's pulse quantities, read once: charge_term runs at every evaluation, and
+        each read of the declaration stats the Modelica sources."""
+        from fatigue_opt.modelica import declaration
+
+        return tuple(declaration(self.model).pulse.quantities)
 
     def count_cost(self) -> float:
         """-pulse_cost * count: the price of the pulses themselves (0 without a pulse_count table),

@@ -39,51 +39,80 @@ FIRST_PANEL = 1 / 50  # the first panel after an event, relative to the longest
 
 
 class ModelDerivatives:
-    """df/dx, df/dp_selected (nonzeros, compiled C), f and the event times tau(p) with
-    dtau/dp_selected of a model, built from its Modelica source once and then kept in the cache
-    (paths.cache_dir) under modelica.source_key and the selection."""
+    """df/dx and df/dp_selected (nonzeros), f, and the event times tau(p) with dtau/dp_selected
+    of a model, as compiled C built from its Modelica source once and then kept in the cache
+    (paths.cache_dir) under modelica.source_key and the selection. Each is a CasADi function of
+    (t, x, p, r), called at many points in one Python call (fmi_loops.casadi_sweep)."""
+
+    FORMAT = "3"  # of the cached folder: bump when _build writes something else
 
     def __init__(self, model: str, selected: tuple[str, ...]):
-        import casadi as ca
-
-        key = hashlib.sha256("\n".join([source_key(model), *selected]).encode()).hexdigest()[:16]
+        key = hashlib.sha256("\n".join([self.FORMAT, source_key(model), *selected]).encode()).hexdigest()[:16]
         folder = paths.cache_dir() / f"derivatives-{model}-{key}"
         if not (folder / "meta.json").is_file():
             _build(model, selected, folder)
         meta = json.loads((folder / "meta.json").read_text())
         self.parameters, self.defaults, self.states = meta["parameters"], meta["defaults"], meta["states"]
-        self.nr, self.patterns = meta["nr"], [((np.array(r), np.array(c)), tuple(shape)) for r, c, shape in meta["patterns"]]
-        self.rhs = ca.Function.load(str(folder / "rhs.casadi"))
-        self.rhs_at = lru_cache(maxsize=8)(self.rhs.map)  # f at that many points in one call
-        self.events = ca.Function.load(str(folder / "events.casadi"))
+        self.nr, self.nsel = meta["nr"], len(selected)
+        self.patterns = [(np.array(r), np.array(c)) for r, c in meta["patterns"]]
         self._library = ctypes.CDLL(str(fmi_loops.compiled(folder / "derivatives.c", f"derivatives-{model}-{key}",
                                                            ("-lm",))))
-        self._function = ctypes.cast(self._library.derivatives, ctypes.c_void_p).value
-        work = self._library.derivatives_work
-        sizes = [ctypes.c_longlong() for _ in range(4)]
-        work(*[ctypes.byref(v) for v in sizes])
-        self._sizes = np.array([v.value for v in sizes], dtype=np.longlong)
+        self._functions = {}
+        for name in ("derivatives", "rhs", "events"):
+            sizes = [ctypes.c_longlong() for _ in range(4)]
+            getattr(self._library, f"{name}_work")(*[ctypes.byref(v) for v in sizes])
+            self._functions[name] = (ctypes.cast(getattr(self._library, name), ctypes.c_void_p).value,
+                                     np.array([v.value for v in sizes], dtype=np.longlong))
+        self._placement = {}
 
-    def at_nodes(self, t, x, p, r):
-        """df/dx (nodes, nx, nx) and df/dp_selected (nodes, nx, nsel) at each node."""
-        count, nx = len(t), x.shape[1]
-        (rows0, cols0), shape0 = self.patterns[0]
-        (rows1, cols1), shape1 = self.patterns[1]
-        nz0, nz1 = np.empty((count, len(rows0))), np.empty((count, len(rows1)))
-        x, r = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(r, dtype=float)
+    def _call(self, name, t, x, p, r, out0, out1):
+        function, sizes = self._functions[name]
         status = fmi_loops.library().casadi_sweep(
-            self._function, self._sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), count, doubles(t),
-            doubles(x), nx, doubles(p), doubles(r), r.shape[1], doubles(nz0), nz0.shape[1], doubles(nz1), nz1.shape[1])
+            function, sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), len(t), doubles(t), doubles(x),
+            x.shape[1], doubles(p), doubles(r), r.shape[1], doubles(out0), out0.shape[1], doubles(out1), out1.shape[1])
         if status:
-            raise FloatingPointError(f"the model's derivatives failed (status {status})")
-        A, B = np.zeros((count, *shape0)), np.zeros((count, *shape1))
-        A[:, rows0, cols0] = nz0
-        B[:, rows1, cols1] = nz1
-        return A, B
+            raise FloatingPointError(f"the model's {name} failed (status {status})")
+
+    def events(self, p) -> tuple[np.ndarray, np.ndarray]:
+        """tau(p) (nr) and dtau/dp_selected (nr, nsel)."""
+        tau, dtau = np.empty((1, self.nr)), np.empty((1, self.nr * self.nsel))
+        self._call("events", np.zeros(1), np.zeros((1, len(self.states))), p, np.zeros((1, self.nr)), tau, dtau)
+        return tau[0], dtau.reshape(self.nsel, self.nr).T  # CasADi's dense nonzeros are column-major
+
+    def rhs(self, t, x, p, r) -> np.ndarray:
+        """f (points, nx) at each point t (points), x (points, nx), r (points, nr)."""
+        f = np.empty((len(t), len(self.states)))
+        self._call("rhs", np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(x, dtype=float), p,
+                   np.ascontiguousarray(r, dtype=float), f, np.empty((len(t), 0)))
+        return f
+
+    def transposed_reversed(self, t, x, p, r, stages: int, columns: np.ndarray):
+        """At nodes of panels of `stages` Gauss nodes each: (df/dx)' (panels, stages, nx, nx) and
+        df/dp for the selected `columns` (panels, stages, nx, len(columns)), each panel's stages in
+        reverse order (as costate_sweep integrates them, from the panel's end)."""
+        count, nx = len(t), len(self.states)
+        (rows0, cols0), (rows1, cols1) = self.patterns
+        nz0, nz1 = np.empty((count, len(rows0))), np.empty((count, len(rows1)))
+        self._call("derivatives", t, np.ascontiguousarray(x, dtype=float), p, np.ascontiguousarray(r, dtype=float),
+                   nz0, nz1)
+        key = columns.tobytes()
+        if key not in self._placement:  # the nonzeros of df/dp in those columns, and where they go
+            position = np.full(self.nsel, -1)
+            position[columns] = np.arange(len(columns))
+            keep = position[cols1] >= 0
+            self._placement[key] = (np.flatnonzero(keep), rows1[keep], position[cols1[keep]])
+        keep, rows, places = self._placement[key]
+        panels = count // stages
+        flip = (np.arange(panels)[:, None] * stages + np.arange(stages)[::-1]).ravel()  # node order of the sweep
+        N = np.zeros((count, nx, nx))
+        N[:, cols0, rows0] = nz0[flip]
+        fu = np.zeros((count, nx, len(columns)))
+        fu[:, rows, places] = nz1[flip][:, keep]
+        return N.reshape(panels, stages, nx, nx), fu.reshape(panels, stages, nx, -1)
 
 
 def _build(model: str, selected: tuple[str, ...], folder: Path):
-    """Generate the derivatives' C code and save f and the events, for ModelDerivatives."""
+    """Generate the C code of the derivatives, f and the events, for ModelDerivatives."""
     import casadi as ca
 
     from fatigue_opt.modelica import explicit_model
@@ -95,15 +124,15 @@ def _build(model: str, selected: tuple[str, ...], folder: Path):
     # inputs a pulse problem does not drive (Marion2013's F_load) keep their start values, as in the FMU
     dx = ca.substitute(em.dx, em.u, ca.DM([float(v.start or 0.0) for v in em.inputs])) if em.u.numel() else em.dx
     jacobians = [ca.jacobian(dx, em.x), ca.jacobian(dx, p_sel)]
-    patterns = [(*j.sparsity().get_triplet(), list(j.shape)) for j in jacobians]
+    patterns = [j.sparsity().get_triplet() for j in jacobians]
     nonzeros = [ca.vertcat(*j.nonzeros()) if j.nnz() else ca.SX(0, 1) for j in jacobians]
 
     def fill(scratch: Path):
         generator = ca.CodeGenerator("derivatives.c", {"with_header": False})
         generator.add(ca.Function("derivatives", args, nonzeros))
+        generator.add(ca.Function("rhs", args, [ca.densify(dx)]))
+        generator.add(ca.Function("events", args, [ca.densify(em.tau), ca.densify(ca.jacobian(em.tau, p_sel))]))
         generator.generate(str(scratch) + "/")
-        ca.Function("rhs", args, [dx]).save(str(scratch / "rhs.casadi"))
-        ca.Function("events", [em.p], [em.tau, ca.densify(ca.jacobian(em.tau, p_sel))]).save(str(scratch / "events.casadi"))
         meta = {"parameters": names, "defaults": {v.name: float(v.start) for v in em.parameters},
                 "states": [v.name for v in em.states], "nr": int(em.r.numel()), "patterns": patterns}
         (scratch / "meta.json").write_text(json.dumps(meta))
@@ -145,8 +174,7 @@ class PulseAdjoint:
         `parameters` (the FMU's parameter assignment, as PulseShooting passes to initialize)."""
         model = self.model
         p = np.array([float(parameters.get(name, model.defaults[name])) for name in model.parameters])
-        tau, dtau = (np.asarray(v) for v in model.events(p))
-        tau = tau.ravel()
+        tau, dtau = model.events(p)
         inside = [j for j in range(model.nr) if self.resolution < tau[j] < self.T - self.resolution]
         edges = self._edges([tau[j] for j in inside])
         for _ in range(4):
@@ -161,7 +189,7 @@ class PulseAdjoint:
         """J alone (the same panels and quadrature as gradients(), no costate)."""
         model = self.model
         p = np.array([float(parameters.get(name, model.defaults[name])) for name in model.parameters])
-        tau = np.asarray(model.events(p)[0]).ravel()
+        tau = model.events(p)[0]
         panel_edges, _ = self._panel_edges(self._edges([t for t in tau if self.resolution < t < self.T - self.resolution]))
         self.cs.initialize(parameters)
         node_t, node_x, h, end_x = self._sweep(panel_edges)
@@ -228,11 +256,7 @@ class PulseAdjoint:
         value = float(self.weights @ end_x[-1]) + running
 
         r = (node_t[:, None] >= tau[None, :]).astype(float)  # relations at the nodes (none sits on an event)
-        A, B = model.at_nodes(node_t, node_x, p, r)
-        A = A.reshape(P, s, nx, nx)
-        B = B.reshape(P, s, nx, -1)
-        N = np.ascontiguousarray(np.swapaxes(A, -1, -2)[:, ::-1])
-        fu = np.ascontiguousarray(B[:, ::-1][..., columns])
+        N, fu = model.transposed_reversed(node_t, node_x, p, r, s, columns)
         nsel = fu.shape[-1]
         lam = self.weights.copy()
         per_panel, boundary = np.empty((P, nsel)), np.empty((P, nx))
@@ -251,13 +275,23 @@ class PulseAdjoint:
             after = (tau[None, :] < at[:, None] + self.resolution).astype(float)  # merged events fired too
             before = after.copy()
             before[np.arange(len(inside)), inside] = 0.0
-            both = len(inside) * 2
-            f = model.rhs_at(both)(np.tile(at, 2)[None, :], np.tile(end_x[last], (2, 1)).T, p,
-                                    np.vstack([before, after]).T).full()
-            jumps = (f[:, : len(inside)] - f[:, len(inside):]).T
+            f = model.rhs(np.tile(at, 2), np.tile(end_x[last], (2, 1)), p, np.vstack([before, after]))
+            jumps = f[: len(inside)] - f[len(inside):]
             gradient += np.einsum("j,jc->c", np.einsum("ja,ja->j", boundary[last], jumps), dtau[inside])
-        rho = float(np.abs(np.linalg.eigvals(A[:, 1])).max())  # at the panels' middle nodes
-        return value, gradient, rho
+        return value, gradient, self._stiffness(N[:, 1], node_x)  # at the panels' middle nodes
+
+    def _stiffness(self, transposed, x) -> float:
+        """The largest spectral radius of df/dx (given transposed) where it may exceed the
+        panels' limit PANEL_STIFFNESS / longest, else a value within it. A panel's eigenvalues
+        are computed only where the bound ||D^-1 df/dx D||_inf, D the states' magnitudes on the
+        train x, does not already keep them within the limit (on the Ding trains it is the
+        spectral radius 1/tau_c itself at almost every panel)."""
+        limit = PANEL_STIFFNESS * (1 + 1e-9) / self.longest
+        d = np.abs(x).max(axis=0)
+        d = np.where(d > 0, d, 1.0)
+        bound = np.abs(transposed * (d[:, None] / d[None, :])).sum(axis=-2).max(axis=-1)
+        doubtful = transposed[bound > limit]
+        return float(np.abs(np.linalg.eigvals(doubtful)).max()) if len(doubtful) else 0.0
 
 
 def train_adjoint(shooting) -> PulseAdjoint:
@@ -277,23 +311,31 @@ class TrainGradient:
     quantity the model declares."""
 
     def __init__(self, shooting):
-        pulse = shooting.pulse
         self.shooting, self.n = shooting, shooting.n
         self.names = [q.name for q in shooting.quantities]
-        self.columns = np.concatenate([k * pulse.capacity + np.arange(self.n) for k in range(1 + len(self.names))])
         self.adjoint = shooting.adjoint
+
+    def _columns(self, want_times: bool, wanted) -> tuple[np.ndarray, list[str]]:
+        """The selected entries the costate integrates (only those asked for: each costs a column)
+        and the quantities among them, in order; the times first where wanted."""
+        capacity = self.shooting.pulse.capacity
+        names = [name for name in self.names if name in wanted]
+        blocks = ([np.arange(self.n)] if want_times else []) + \
+                 [(1 + self.names.index(name)) * capacity + np.arange(self.n) for name in names]
+        return (np.concatenate(blocks) if blocks else np.zeros(0, dtype=int)), names
 
     def value_and_quantity_gradients(self, times, values: dict, want_times: bool, wanted: tuple = ()):
         shooting, n = self.shooting, self.n
         given = shooting.values(None, values)
         order, times, values = shooting._ordered(times, given)
-        value, gradient = self.adjoint.gradients(shooting._train(times, values), self.columns)
+        columns, names = self._columns(want_times, wanted)
+        value, gradient = self.adjoint.gradients(shooting._train(times, values), columns)
         shooting.evaluations += 1
         back = np.empty(n, dtype=int)
         back[order] = np.arange(n)  # pulse k of the given train is pulse back[k] in time order
-        d_quantities = {name: gradient[(k + 1) * n:(k + 2) * n][back] for k, name in enumerate(self.names)
-                        if name in wanted}
+        first = n if want_times else 0
         charge, d_charge = shooting.problem.charge_term(given)  # on no state: exact, in the given order
         value += charge
-        d_quantities = {name: d + d_charge[name] for name, d in d_quantities.items()}
+        d_quantities = {name: gradient[first + k * n:first + (k + 1) * n][back] + d_charge[name]
+                        for k, name in enumerate(names)}
         return value, gradient[:n][back][1:] if want_times else None, d_quantities
