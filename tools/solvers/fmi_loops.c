@@ -130,20 +130,24 @@ int sample_sweep(void *c, void *do_step_, void *set_real_, void *get_real_, unsi
  * (I - h A (x) N) [G g] = [1 (x) I, h A d] by Gaussian elimination with partial pivoting, step
  * lam <- Phi lam + phi with Phi = I + h sum_j b_j N_j G_j and phi = h sum_j b_j (N_j g_j + d_j),
  * and integrate, for each of nu controls, h sum_j b_j (lam_j . fu_j + fq_j).
- * N: (P, s, na, na), d: (P, s, na), fu: (P, s, na, nu), fq: (P, s, nu), h: (P); lam: (na) in,
- * lam(0) out; per_panel: (P, nu); boundary (unless NULL): (P, na), the costate at the end of
- * each panel. Returns 0, or -1 if a collocation system is singular or memory runs out. */
+ * N: (P, s, na, na), d: (P, s, na), h: (P); fu: its nonzeros (P, s, nnz), nonzero k in row
+ * fu_rows[k] and column fu_cols[k] (ordered by row within a column, so that each sum runs as
+ * over the dense column); fq: (P, s, nu) or NULL (zero); lam: (na) in, lam(0) out;
+ * per_panel: (P, nu); boundary (unless NULL): (P, na), the costate at the end of each panel.
+ * Returns 0, or -1 if a collocation system is singular or memory runs out. */
 int costate_sweep(int P, int s, int na, int nu, const double *gauss_a, const double *gauss_b, const double *N,
-                  const double *d, const double *fu, const double *fq, const double *h, double *lam,
-                  double *per_panel, double *boundary) {
+                  const double *d, const double *fu, int nnz, const int *fu_rows, const int *fu_cols,
+                  const double *fq, const double *h, double *lam, double *per_panel, double *boundary) {
     int m = s * na, w = na + 1, p, i, j, a, b, r, col, k;
     size_t per = (size_t)m * w + (size_t)na * w; /* [G g] and [Phi phi] of a panel */
-    double *store = malloc(sizeof(double) * (per * (size_t)P + (size_t)m * (m + w) + 2 * (size_t)na));
-    double *K, *next, *end;
+    double *store = malloc(sizeof(double) * (per * (size_t)P + (size_t)m * (m + w) + 3 * (size_t)na + (size_t)nu));
+    double *K, *next, *end, *stage, *dot;
     if (!store) return -1;
     K = store + per * (size_t)P;
     next = K + (size_t)m * (m + w);
     end = next + na;
+    stage = end + na;
+    dot = stage + na;
     for (p = 0; p < P; p++) {
         const double *Np = N + (size_t)p * s * na * na, *dp = d + (size_t)p * s * na;
         double *sol = store + per * (size_t)p, *Phi = sol + (size_t)m * w, hp = h[p];
@@ -197,21 +201,20 @@ int costate_sweep(int P, int s, int na, int nu, const double *gauss_a, const dou
     }
     for (p = P - 1; p >= 0; p--) {
         const double *sol = store + per * (size_t)p, *Phi = sol + (size_t)m * w;
-        const double *fup = fu + (size_t)p * s * na * nu, *fqp = fq + (size_t)p * s * nu;
+        const double *fup = fu + (size_t)p * s * nnz, *fqp = fq ? fq + (size_t)p * s * nu : NULL;
         double *out = per_panel + (size_t)p * nu;
         memcpy(end, lam, sizeof(double) * na);
         if (boundary) memcpy(boundary + (size_t)p * na, lam, sizeof(double) * na);
         for (k = 0; k < nu; k++) out[k] = 0.0;
-        for (j = 0; j < s; j++) { /* the costate at stage j: G_j lam_end + g_j */
-            for (k = 0; k < nu; k++) {
-                double t = 0.0;
-                for (a = 0; a < na; a++) {
-                    double stage = sol[(size_t)(j * na + a) * w + na];
-                    for (b = 0; b < na; b++) stage += sol[(size_t)(j * na + a) * w + b] * end[b];
-                    t += stage * fup[(j * na + a) * nu + k];
-                }
-                out[k] += gauss_b[j] * (t + fqp[j * nu + k]);
+        for (j = 0; j < s; j++) {
+            for (a = 0; a < na; a++) { /* the costate at stage j: G_j lam_end + g_j */
+                double v = sol[(size_t)(j * na + a) * w + na];
+                for (b = 0; b < na; b++) v += sol[(size_t)(j * na + a) * w + b] * end[b];
+                stage[a] = v;
             }
+            for (k = 0; k < nu; k++) dot[k] = 0.0;
+            for (k = 0; k < nnz; k++) dot[fu_cols[k]] += stage[fu_rows[k]] * fup[j * nnz + k];
+            for (k = 0; k < nu; k++) out[k] += gauss_b[j] * (dot[k] + (fqp ? fqp[j * nu + k] : 0.0));
         }
         for (k = 0; k < nu; k++) out[k] *= h[p];
         for (a = 0; a < na; a++) {

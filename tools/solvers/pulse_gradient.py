@@ -87,28 +87,29 @@ class ModelDerivatives:
         return f
 
     def transposed_reversed(self, t, x, p, r, stages: int, columns: np.ndarray):
-        """At nodes of panels of `stages` Gauss nodes each: (df/dx)' (panels, stages, nx, nx) and
-        df/dp for the selected `columns` (panels, stages, nx, len(columns)), each panel's stages in
-        reverse order (as costate_sweep integrates them, from the panel's end)."""
+        """At nodes of panels of `stages` Gauss nodes each, each panel's stages in reverse order
+        (as costate_sweep integrates them, from the panel's end): (df/dx)' (panels, stages, nx,
+        nx), and the nonzeros of df/dp in the selected `columns` (panels, stages, nnz) with their
+        rows and their places in `columns` (the sparse fu of costate_sweep)."""
         count, nx = len(t), len(self.states)
         (rows0, cols0), (rows1, cols1) = self.patterns
         nz0, nz1 = np.empty((count, len(rows0))), np.empty((count, len(rows1)))
         self._call("derivatives", t, np.ascontiguousarray(x, dtype=float), p, np.ascontiguousarray(r, dtype=float),
                    nz0, nz1)
         key = columns.tobytes()
-        if key not in self._placement:  # the nonzeros of df/dp in those columns, and where they go
+        if key not in self._placement:  # the nonzeros of df/dp in those columns (by column, rows rising)
             position = np.full(self.nsel, -1)
             position[columns] = np.arange(len(columns))
-            keep = position[cols1] >= 0
-            self._placement[key] = (np.flatnonzero(keep), rows1[keep], position[cols1[keep]])
+            keep = np.flatnonzero(position[cols1] >= 0)
+            keep = keep[np.lexsort((rows1[keep], position[cols1[keep]]))]
+            self._placement[key] = (keep, rows1[keep].astype(np.intc), position[cols1[keep]].astype(np.intc))
         keep, rows, places = self._placement[key]
         panels = count // stages
         flip = (np.arange(panels)[:, None] * stages + np.arange(stages)[::-1]).ravel()  # node order of the sweep
         N = np.zeros((count, nx, nx))
         N[:, cols0, rows0] = nz0[flip]
-        fu = np.zeros((count, nx, len(columns)))
-        fu[:, rows, places] = nz1[flip][:, keep]
-        return N.reshape(panels, stages, nx, nx), fu.reshape(panels, stages, nx, -1)
+        fu = nz1[flip[:, None], keep[None, :]]
+        return N.reshape(panels, stages, nx, nx), fu.reshape(panels, stages, -1), rows, places
 
 
 def _build(model: str, selected: tuple[str, ...], folder: Path):
@@ -256,14 +257,14 @@ class PulseAdjoint:
         value = float(self.weights @ end_x[-1]) + running
 
         r = (node_t[:, None] >= tau[None, :]).astype(float)  # relations at the nodes (none sits on an event)
-        N, fu = model.transposed_reversed(node_t, node_x, p, r, s, columns)
-        nsel = fu.shape[-1]
+        N, fu, fu_rows, fu_cols = model.transposed_reversed(node_t, node_x, p, r, s, columns)
+        nsel = len(columns)
         lam = self.weights.copy()
         per_panel, boundary = np.empty((P, nsel)), np.empty((P, nx))
         if fmi_loops.library().costate_sweep(
                 P, s, nx, nsel, doubles(GAUSS_A), doubles(GAUSS_B), doubles(N), doubles(np.ascontiguousarray(dL[:, ::-1])),
-                doubles(fu), doubles(np.zeros((P, s, nsel))), doubles(h), doubles(lam), doubles(per_panel),
-                doubles(boundary)):
+                doubles(fu), fu.shape[-1], ints(fu_rows), ints(fu_cols), None, doubles(h), doubles(lam),
+                doubles(per_panel), doubles(boundary)):
             raise FloatingPointError("a collocation system of the pulse costate is singular")
         gradient = per_panel.sum(axis=0)
 

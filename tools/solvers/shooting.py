@@ -134,7 +134,9 @@ class InputShooting:
         lam = self.weights[a].copy()
         per_panel = np.empty(P)
         if fmi_loops.library().costate_sweep(P, s, na, 1, doubles(GAUSS_A), doubles(GAUSS_B), doubles(N), doubles(d),
-                                             doubles(fu), doubles(fq), doubles(h), doubles(lam), doubles(per_panel), None):
+                                             doubles(fu), na, ints(np.arange(na, dtype=np.intc)),
+                                             ints(np.zeros(na, dtype=np.intc)), doubles(fq), doubles(h), doubles(lam),
+                                             doubles(per_panel), None):
             raise FloatingPointError(f"{self.file.path.name}: a collocation system of the costate is singular")
         gradient = np.bincount(panel_of, weights=per_panel, minlength=self.n)
 
