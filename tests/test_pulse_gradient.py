@@ -62,3 +62,54 @@ def test_a_crossed_train_gets_the_gradient_of_the_train_it_describes(fmu_dir):
     _, (value_x, d_t_x, d_a_x) = _adjoint(fmu_dir, problem, times[swap], amps[swap])
     assert value_x == value
     assert np.array_equal(np.r_[0.0, d_t_x], np.r_[0.0, d_t][swap]) and np.array_equal(d_a_x, d_a[swap])
+
+
+PULSE_MODELS = ["DingForceFatigue", "Ding2007", "Hmed2018", "Marion2009", "Marion2013", "Marion2013PulseWidth"]
+
+
+@pytest.mark.parametrize("model", PULSE_MODELS)
+def test_the_compiled_derivatives_with_their_frozen_work_equal_the_jacobians_of_the_source(model):
+    """ModelDerivatives (frozen work per group of nodes, one exp per node) against CasADi's
+    jacobians of the front end's right-hand side, at nodes around the events and 12 s after the
+    last one (there the shared exponential leaves exp(+-300) from the group's first node, so the
+    group is split)."""
+    import casadi as ca
+
+    from fatigue_opt.modelica import declaration, explicit_model
+    from fatigue_opt.solvers.pulse_gradient import ModelDerivatives
+
+    pulse = declaration(model).pulse
+    slots = range(pulse.capacity)
+    selected = tuple([pulse.time(i) for i in slots] + [q.element(i) for q in pulse.quantities.values() for i in slots])
+    derivatives = ModelDerivatives(model, selected)
+    em = explicit_model(model)
+    names = [v.name for v in em.parameters]
+    dx = ca.substitute(em.dx, em.u, ca.DM([float(v.start or 0.0) for v in em.inputs])) if em.u.numel() else em.dx
+    p_sel = ca.vertcat(*[em.p[names.index(s)] for s in selected])
+    reference = ca.Function("reference", [em.t, em.x, em.p, em.r], [ca.jacobian(dx, em.x), ca.jacobian(dx, p_sel)])
+
+    rng = np.random.default_rng(3)
+    p = np.array([derivatives.defaults[name] for name in derivatives.parameters])
+    count = 6
+    p[names.index(pulse.count)] = count
+    for i in slots:  # pulses every 25 ms, the unused slots parked after the end
+        p[names.index(pulse.time(i))] = 0.025 * i if i < count else 100.0
+    tau = derivatives.events(p)[0]
+    t = np.sort(np.concatenate([rng.uniform(0.0, 0.2, 40), rng.uniform(0.2, 12.0, 20)]))
+    t = t[np.min(np.abs(t[:, None] - tau[None, :]), axis=1) > 1e-6]  # no node on an event
+    t = t[: len(t) // 3 * 3]
+    r = (t[:, None] >= tau[None, :]).astype(float)
+    x0 = np.array([v.start if v.start is not None else 0.0 for v in em.states])
+    x = x0 * rng.uniform(0.8, 1.2, (len(t), x0.size)) + rng.uniform(0.0, 1.0, (len(t), x0.size))
+    columns = np.arange(len(selected))
+    N, fu, rows, places = derivatives.transposed_reversed(t, x, p, r, 3, columns)
+    flip = (np.arange(len(t) // 3)[:, None] * 3 + np.arange(3)[::-1]).ravel()
+    N, fu = N.reshape(len(t), *N.shape[2:]), fu.reshape(len(t), -1)
+    for k, node in enumerate(flip):
+        A, B = (m.full() for m in reference(t[node], x[node], p, r[node]))
+        np.testing.assert_allclose(N[k].T, A, rtol=1e-12, atol=1e-12 * np.abs(A).max())
+        dense = np.zeros((len(x0), len(columns)))
+        dense[rows, places] = fu[k]
+        np.testing.assert_allclose(dense, B, rtol=1e-12, atol=1e-12 * max(np.abs(B).max(), 1e-300))
+    fz, group = derivatives._frozen(t, p, r)
+    assert len(fz) > len(np.unique(r.sum(axis=1)))  # the span after the last pulse was split

@@ -229,15 +229,17 @@ int costate_sweep(int P, int s, int na, int nu, const double *gauss_a, const dou
 }
 
 /* A CasADi-generated function f(arg, res, iw, w, mem) at each of `points` nodes, its inputs
- * (time, states, parameters, relations) and outputs strided per node; sz: its work sizes
+ * (time, states, parameters, relations and, unless fz is NULL, a fifth: the frozen values of
+ * the node's group, fz + group[i] * nfz) and outputs strided per node; sz: its work sizes
  * (arg, res, iw, w). Returns f's status, or -1 if memory runs out. */
 typedef long long casadi_int;
 typedef int (*CasadiFunction)(const double **, double **, casadi_int *, double *, int);
 
 int casadi_sweep(void *function, const casadi_int *sz, int points, const double *t, const double *x, int nx,
-                 const double *p, const double *r, int nr, double *out0, int n0, double *out1, int n1) {
+                 const double *p, const double *r, int nr, const double *fz, int nfz, const int *group,
+                 double *out0, int n0, double *out1, int n1) {
     CasadiFunction f = (CasadiFunction)function;
-    const double **arg = malloc(sizeof(double *) * (size_t)(sz[0] > 4 ? sz[0] : 4));
+    const double **arg = malloc(sizeof(double *) * (size_t)(sz[0] > 5 ? sz[0] : 5));
     double **res = malloc(sizeof(double *) * (size_t)(sz[1] > 2 ? sz[1] : 2));
     casadi_int *iw = malloc(sizeof(casadi_int) * (size_t)(sz[2] + 1));
     double *w = malloc(sizeof(double) * (size_t)(sz[3] + 1));
@@ -248,6 +250,7 @@ int casadi_sweep(void *function, const casadi_int *sz, int points, const double 
         arg[1] = x + (size_t)i * nx;
         arg[2] = p;
         arg[3] = r + (size_t)i * nr;
+        if (fz) arg[4] = fz + (size_t)group[i] * nfz;
         res[0] = out0 + (size_t)i * n0;
         res[1] = out1 + (size_t)i * n1;
         status = f(arg, res, iw, w, 0);

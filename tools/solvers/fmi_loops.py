@@ -33,7 +33,8 @@ _SIGNATURES = {
                        _U, c_int, _U, c_int, _D],
     "sample_sweep": [c_void_p, c_void_p, c_void_p, c_void_p, c_uint, c_int, _D, _D, c_int, _U, c_int, _D, _D],
     "costate_sweep": [c_int, c_int, c_int, c_int, _D, _D, _D, _D, _D, c_int, _I, _I, _D, _D, _D, _D, _D],
-    "casadi_sweep": [c_void_p, POINTER(c_longlong), c_int, _D, _D, c_int, _D, _D, c_int, _D, c_int, _D, c_int],
+    "casadi_sweep": [c_void_p, POINTER(c_longlong), c_int, _D, _D, c_int, _D, _D, c_int, _D, c_int, _I, _D, c_int, _D,
+                     c_int],
 }
 
 

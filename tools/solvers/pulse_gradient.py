@@ -42,9 +42,12 @@ class ModelDerivatives:
     """df/dx and df/dp_selected (nonzeros), f, and the event times tau(p) with dtau/dp_selected
     of a model, as compiled C built from its Modelica source once and then kept in the cache
     (paths.cache_dir) under modelica.source_key and the selection. Each is a CasADi function of
-    (t, x, p, r), called at many points in one Python call (fmi_loops.casadi_sweep)."""
+    (t, x, p, r), called at many points in one Python call (fmi_loops.casadi_sweep). The
+    derivatives also read the work that changes only with the relations (the compiler's frozen
+    pass, fmu_build/frozen.py): computed once per group of nodes, they cost one exp per node
+    instead of one per pulse slot."""
 
-    FORMAT = "3"  # of the cached folder: bump when _build writes something else
+    FORMAT = "4"  # of the cached folder: bump when _build writes something else
 
     def __init__(self, model: str, selected: tuple[str, ...]):
         key = hashlib.sha256("\n".join([self.FORMAT, source_key(model), *selected]).encode()).hexdigest()[:16]
@@ -53,25 +56,44 @@ class ModelDerivatives:
             _build(model, selected, folder)
         meta = json.loads((folder / "meta.json").read_text())
         self.parameters, self.defaults, self.states = meta["parameters"], meta["defaults"], meta["states"]
-        self.nr, self.nsel = meta["nr"], len(selected)
+        self.nr, self.nsel, self.nfz = meta["nr"], len(selected), meta["nfz"]
         self.patterns = [(np.array(r), np.array(c)) for r, c in meta["patterns"]]
         self._library = ctypes.CDLL(str(fmi_loops.compiled(folder / "derivatives.c", f"derivatives-{model}-{key}",
                                                            ("-lm",))))
         self._functions = {}
-        for name in ("derivatives", "rhs", "events"):
+        for name in ("derivatives", "frozen", "rhs", "events"):
             sizes = [ctypes.c_longlong() for _ in range(4)]
             getattr(self._library, f"{name}_work")(*[ctypes.byref(v) for v in sizes])
             self._functions[name] = (ctypes.cast(getattr(self._library, name), ctypes.c_void_p).value,
                                      np.array([v.value for v in sizes], dtype=np.longlong))
         self._placement = {}
 
-    def _call(self, name, t, x, p, r, out0, out1):
+    def _call(self, name, t, x, p, r, out0, out1, fz=None, group=None):
         function, sizes = self._functions[name]
         status = fmi_loops.library().casadi_sweep(
             function, sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), len(t), doubles(t), doubles(x),
-            x.shape[1], doubles(p), doubles(r), r.shape[1], doubles(out0), out0.shape[1], doubles(out1), out1.shape[1])
+            x.shape[1], doubles(p), doubles(r), r.shape[1], None if fz is None else doubles(fz),
+            0 if fz is None else fz.shape[1], None if group is None else ints(group), doubles(out0), out0.shape[1],
+            doubles(out1), out1.shape[1])
         if status:
             raise FloatingPointError(f"the model's {name} failed (status {status})")
+
+    def _frozen(self, t, p, r):
+        """The frozen values of nodes t (rising) with relations r, and each node's group: nodes
+        of the same relations, split where the shared exponential would leave exp(+-FOLD_HORIZON)
+        (|t - te| * rate > 1, te the group's first node)."""
+        count = r.sum(axis=1)  # the relations that hold grow with t: the same count, the same relations
+        start = np.r_[True, count[1:] != count[:-1]]
+        for _ in range(2):
+            first = np.flatnonzero(start)
+            fz, rate = np.empty((len(first), self.nfz)), np.empty((len(first), 1))
+            self._call("frozen", t[first], np.zeros((len(first), len(self.states))), p, r[first], fz, rate)
+            group = (np.cumsum(start) - 1).astype(np.intc)
+            chunk = np.floor((t - t[first][group]) * rate[group, 0])
+            if not chunk.any():
+                break
+            start = start | np.r_[False, chunk[1:] != chunk[:-1]]
+        return fz, group
 
     def events(self, p) -> tuple[np.ndarray, np.ndarray]:
         """tau(p) (nr) and dtau/dp_selected (nr, nsel)."""
@@ -94,8 +116,9 @@ class ModelDerivatives:
         count, nx = len(t), len(self.states)
         (rows0, cols0), (rows1, cols1) = self.patterns
         nz0, nz1 = np.empty((count, len(rows0))), np.empty((count, len(rows1)))
-        self._call("derivatives", t, np.ascontiguousarray(x, dtype=float), p, np.ascontiguousarray(r, dtype=float),
-                   nz0, nz1)
+        x, r = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(r, dtype=float)
+        fz, group = self._frozen(t, p, r)
+        self._call("derivatives", t, x, p, r, nz0, nz1, fz, group)
         key = columns.tobytes()
         if key not in self._placement:  # the nonzeros of df/dp in those columns (by column, rows rising)
             position = np.full(self.nsel, -1)
@@ -116,6 +139,7 @@ def _build(model: str, selected: tuple[str, ...], folder: Path):
     """Generate the C code of the derivatives, f and the events, for ModelDerivatives."""
     import casadi as ca
 
+    from fatigue_opt.build.frozen import Freezer
     from fatigue_opt.modelica import explicit_model
 
     em = explicit_model(model)
@@ -127,15 +151,20 @@ def _build(model: str, selected: tuple[str, ...], folder: Path):
     jacobians = [ca.jacobian(dx, em.x), ca.jacobian(dx, p_sel)]
     patterns = [j.sparsity().get_triplet() for j in jacobians]
     nonzeros = [ca.vertcat(*j.nonzeros()) if j.nnz() else ca.SX(0, 1) for j in jacobians]
+    freezer = Freezer(em.t, ca.vertcat(em.p, em.r))
+    fz, (rewritten,), fz_values, rate = freezer.finish([freezer.rewrite(em.x, ca.vertcat(*nonzeros))])
+    split = nonzeros[0].numel()
 
     def fill(scratch: Path):
         generator = ca.CodeGenerator("derivatives.c", {"with_header": False})
-        generator.add(ca.Function("derivatives", args, nonzeros))
+        generator.add(ca.Function("derivatives", [*args, fz], [rewritten[:split], rewritten[split:]]))
+        generator.add(ca.Function("frozen", [freezer.te, em.x, em.p, em.r], [fz_values, rate]))
         generator.add(ca.Function("rhs", args, [ca.densify(dx)]))
         generator.add(ca.Function("events", args, [ca.densify(em.tau), ca.densify(ca.jacobian(em.tau, p_sel))]))
         generator.generate(str(scratch) + "/")
         meta = {"parameters": names, "defaults": {v.name: float(v.start) for v in em.parameters},
-                "states": [v.name for v in em.states], "nr": int(em.r.numel()), "patterns": patterns}
+                "states": [v.name for v in em.states], "nr": int(em.r.numel()), "nfz": int(fz.numel()),
+                "patterns": patterns}
         (scratch / "meta.json").write_text(json.dumps(meta))
 
     paths.build_once(folder, "meta.json", fill)
