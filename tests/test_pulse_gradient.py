@@ -102,7 +102,7 @@ def test_the_compiled_derivatives_with_their_frozen_work_equal_the_jacobians_of_
     x0 = np.array([v.start if v.start is not None else 0.0 for v in em.states])
     x = x0 * rng.uniform(0.8, 1.2, (len(t), x0.size)) + rng.uniform(0.0, 1.0, (len(t), x0.size))
     columns = np.arange(len(selected))
-    N, fu, rows, places = derivatives.transposed_reversed(t, x, p, r, 3, columns)
+    N, fu, rows, places = derivatives.transposed_reversed(t, x, p, tau, 3, columns)
     flip = (np.arange(len(t) // 3)[:, None] * 3 + np.arange(3)[::-1]).ravel()
     N, fu = N.reshape(len(t), *N.shape[2:]), fu.reshape(len(t), -1)
     for k, node in enumerate(flip):
@@ -111,5 +111,5 @@ def test_the_compiled_derivatives_with_their_frozen_work_equal_the_jacobians_of_
         dense = np.zeros((len(x0), len(columns)))
         dense[rows, places] = fu[k]
         np.testing.assert_allclose(dense, B, rtol=1e-12, atol=1e-12 * max(np.abs(B).max(), 1e-300))
-    fz, group = derivatives._frozen(t, p, r)
+    fz, _, group = derivatives._frozen(t, p, tau)
     assert len(fz) > len(np.unique(r.sum(axis=1)))  # the span after the last pulse was split

@@ -230,7 +230,8 @@ int costate_sweep(int P, int s, int na, int nu, const double *gauss_a, const dou
 
 /* A CasADi-generated function f(arg, res, iw, w, mem) at each of `points` nodes, its inputs
  * (time, states, parameters, relations and, unless fz is NULL, a fifth: the frozen values of
- * the node's group, fz + group[i] * nfz) and outputs strided per node; sz: its work sizes
+ * the node's group, fz + group[i] * nfz; then the relations are the group's too, r + group[i]
+ * * nr) and outputs strided per node; sz: its work sizes
  * (arg, res, iw, w). Returns f's status, or -1 if memory runs out. */
 typedef long long casadi_int;
 typedef int (*CasadiFunction)(const double **, double **, casadi_int *, double *, int);
@@ -249,7 +250,7 @@ int casadi_sweep(void *function, const casadi_int *sz, int points, const double 
         arg[0] = t + i;
         arg[1] = x + (size_t)i * nx;
         arg[2] = p;
-        arg[3] = r + (size_t)i * nr;
+        arg[3] = r + (size_t)(fz ? group[i] : i) * nr;
         if (fz) arg[4] = fz + (size_t)group[i] * nfz;
         res[0] = out0 + (size_t)i * n0;
         res[1] = out1 + (size_t)i * n1;

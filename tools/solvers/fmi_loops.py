@@ -66,8 +66,15 @@ def library() -> ctypes.CDLL:
 
 
 def doubles(a: np.ndarray):
-    return a.ctypes.data_as(_D)
+    return _pointer(a, np.float64, _D)
 
 
 def ints(a: np.ndarray):
-    return a.ctypes.data_as(_I)
+    return _pointer(a, np.intc, _I)
+
+
+def _pointer(a: np.ndarray, dtype, pointer):
+    """The C loops read arrays as flat, row-major memory: anything else would be read wrong silently."""
+    if a.dtype != dtype or not a.flags.c_contiguous:
+        raise ValueError(f"a C loop needs a row-major {np.dtype(dtype)} array, not {a.dtype} {a.flags.c_contiguous=}")
+    return a.ctypes.data_as(pointer)

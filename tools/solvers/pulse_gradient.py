@@ -78,22 +78,23 @@ class ModelDerivatives:
         if status:
             raise FloatingPointError(f"the model's {name} failed (status {status})")
 
-    def _frozen(self, t, p, r):
-        """The frozen values of nodes t (rising) with relations r, and each node's group: nodes
-        of the same relations, split where the shared exponential would leave exp(+-FOLD_HORIZON)
-        (|t - te| * rate > 1, te the group's first node)."""
-        count = r.sum(axis=1)  # the relations that hold grow with t: the same count, the same relations
+    def _frozen(self, t, p, tau):
+        """Nodes t (rising) in groups of the same relations, split where the shared exponential
+        would leave exp(+-FOLD_HORIZON) (|t - te| * rate > 1, te the group's first node): the
+        frozen values and the relations of each group, and each node's group."""
+        count = np.searchsorted(np.sort(tau), t, side="right")  # events passed: the relations that hold
         start = np.r_[True, count[1:] != count[:-1]]
         for _ in range(2):
             first = np.flatnonzero(start)
+            r = (t[first][:, None] >= tau[None, :]).astype(float)
             fz, rate = np.empty((len(first), self.nfz)), np.empty((len(first), 1))
-            self._call("frozen", t[first], np.zeros((len(first), len(self.states))), p, r[first], fz, rate)
+            self._call("frozen", t[first], np.zeros((len(first), len(self.states))), p, r, fz, rate)
             group = (np.cumsum(start) - 1).astype(np.intc)
             chunk = np.floor((t - t[first][group]) * rate[group, 0])
             if not chunk.any():
                 break
             start = start | np.r_[False, chunk[1:] != chunk[:-1]]
-        return fz, group
+        return fz, r, group
 
     def events(self, p) -> tuple[np.ndarray, np.ndarray]:
         """tau(p) (nr) and dtau/dp_selected (nr, nsel)."""
@@ -108,17 +109,20 @@ class ModelDerivatives:
                    np.ascontiguousarray(r, dtype=float), f, np.empty((len(t), 0)))
         return f
 
-    def transposed_reversed(self, t, x, p, r, stages: int, columns: np.ndarray):
-        """At nodes of panels of `stages` Gauss nodes each, each panel's stages in reverse order
-        (as costate_sweep integrates them, from the panel's end): (df/dx)' (panels, stages, nx,
-        nx), and the nonzeros of df/dp in the selected `columns` (panels, stages, nnz) with their
-        rows and their places in `columns` (the sparse fu of costate_sweep)."""
+    def transposed_reversed(self, t, x, p, tau, stages: int, columns: np.ndarray):
+        """At nodes t (rising, none on an event tau) of panels of `stages` Gauss nodes each, each
+        panel's stages in reverse order (as costate_sweep integrates them, from the panel's end):
+        (df/dx)' (panels, stages, nx, nx), and the nonzeros of df/dp in the selected `columns`
+        (panels, stages, nnz) with their rows and their places in `columns` (the sparse fu of
+        costate_sweep)."""
         count, nx = len(t), len(self.states)
         (rows0, cols0), (rows1, cols1) = self.patterns
+        fz, r, group = self._frozen(t, p, tau)
+        panels = count // stages
+        flip = (np.arange(panels)[:, None] * stages + np.arange(stages)[::-1]).ravel()  # node order of the sweep
         nz0, nz1 = np.empty((count, len(rows0))), np.empty((count, len(rows1)))
-        x, r = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(r, dtype=float)
-        fz, group = self._frozen(t, p, r)
-        self._call("derivatives", t, x, p, r, nz0, nz1, fz, group)
+        self._call("derivatives", t[flip], np.ascontiguousarray(x[flip], dtype=float), p, r, nz0, nz1, fz,
+                   np.ascontiguousarray(group[flip]))
         key = columns.tobytes()
         if key not in self._placement:  # the nonzeros of df/dp in those columns (by column, rows rising)
             position = np.full(self.nsel, -1)
@@ -127,11 +131,9 @@ class ModelDerivatives:
             keep = keep[np.lexsort((rows1[keep], position[cols1[keep]]))]
             self._placement[key] = (keep, rows1[keep].astype(np.intc), position[cols1[keep]].astype(np.intc))
         keep, rows, places = self._placement[key]
-        panels = count // stages
-        flip = (np.arange(panels)[:, None] * stages + np.arange(stages)[::-1]).ravel()  # node order of the sweep
         N = np.zeros((count, nx, nx))
-        N[:, cols0, rows0] = nz0[flip]
-        fu = nz1[flip[:, None], keep[None, :]]
+        N[:, cols0, rows0] = nz0
+        fu = np.ascontiguousarray(nz1[:, keep])  # (indexing the columns gives them in Fortran order)
         return N.reshape(panels, stages, nx, nx), fu.reshape(panels, stages, -1), rows, places
 
 
@@ -264,17 +266,23 @@ class PulseAdjoint:
         return float(h @ (L @ GAUSS_B)), dL
 
     def _panel_edges(self, edges):
-        """Panels graded from each event, and the index of each segment's last panel."""
-        out, ends = [0.0], []
-        for a, b in zip(edges[:-1], edges[1:]):
-            h, t = self.longest * FIRST_PANEL, a
-            while t + h < b - 0.5 * h:
-                t += h
-                out.append(t)
-                h = min(h * GROWTH, self.longest)
-            out.append(b)
-            ends.append(len(out) - 2)  # index of the panel that ends on b
-        return np.array(out), ends
+        """Panels graded from each event, and the index of each segment's last panel. In each
+        segment [a, b] the panel widths h_k grow from longest * FIRST_PANEL by GROWTH up to
+        longest; with c_k their sums before k, panel k ends at a + c_k + h_k while c_k + 1.5 h_k
+        < b - a, and the last one on b."""
+        widths = [self.longest * FIRST_PANEL]
+        while widths[-1] < self.longest:
+            widths.append(min(widths[-1] * GROWTH, self.longest))
+        widths = np.concatenate([widths, np.full(int(np.diff(edges).max() / self.longest) + 2, self.longest)])
+        sums = np.concatenate([[0.0], np.cumsum(widths)])  # c_k
+        a, b = edges[:-1], edges[1:]
+        inner = np.searchsorted(sums[:-1] + 1.5 * widths, b - a)  # panels before the last, per segment
+        ends = np.cumsum(inner + 1) - 1  # index of the panel that ends on b
+        segment = np.repeat(np.arange(len(a)), inner + 1)
+        k = np.arange(len(segment)) - np.repeat(ends - inner, inner + 1) + 1  # 1 .. inner + 1 in each segment
+        out = a[segment] + sums[np.minimum(k, len(sums) - 1)]
+        out[ends] = b
+        return np.concatenate([[0.0], out]), ends.tolist()
 
     def _evaluate(self, p, tau, dtau, inside, edges, columns):
         model, s = self.model, len(GAUSS_C)
@@ -285,8 +293,7 @@ class PulseAdjoint:
         running, dL = self._running(panel_edges, node_t, node_x, h)
         value = float(self.weights @ end_x[-1]) + running
 
-        r = (node_t[:, None] >= tau[None, :]).astype(float)  # relations at the nodes (none sits on an event)
-        N, fu, fu_rows, fu_cols = model.transposed_reversed(node_t, node_x, p, r, s, columns)
+        N, fu, fu_rows, fu_cols = model.transposed_reversed(node_t, node_x, p, tau, s, columns)
         nsel = len(columns)
         lam = self.weights.copy()
         per_panel, boundary = np.empty((P, nsel)), np.empty((P, nx))

@@ -541,6 +541,7 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
     import multiprocessing
 
     context = multiprocessing.get_context("fork")
+    shooting.adjoint  # made once here, not in each process
     queue = context.SimpleQueue()
     _FORKED.update(shooting=shooting, problem=problem, queue=queue)
     iteration, done = 0, {}
