@@ -214,12 +214,20 @@ def _parse(model: str, stamp: tuple):
 def source_key(model: str) -> str:
     """Hash of what the model's symbolic form depends on: the sources, the compiler's front
     end, pymoca and CasADi (the key of every cache entry made from the model)."""
-    from importlib.metadata import version
-
     import fatigue_opt.build as build
 
+    files = sorted(paths.MODELICA.rglob("*.mo")) + sorted(Path(build.__file__).parent.glob("*.py"))
+    return _source_key(model, tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in files))
+
+
+@lru_cache(maxsize=32)
+def _source_key(model: str, stamp: tuple) -> str:
+    """source_key, read and hashed once per state of the files (their names, times and sizes)."""
+    from importlib.metadata import version
+
     digest = hashlib.sha256(f"{model} {version('pymoca')} {version('casadi')}".encode())
-    for path in sorted(paths.MODELICA.rglob("*.mo")) + sorted(Path(build.__file__).parent.glob("*.py")):
+    for name, _, _ in stamp:
+        path = Path(name)
         digest.update(path.name.encode() + path.read_bytes())
     return digest.hexdigest()[:20]
 
