@@ -57,7 +57,7 @@ class ModelDerivatives:
         meta = json.loads((folder / "meta.json").read_text())
         self.parameters, self.defaults, self.states = meta["parameters"], meta["defaults"], meta["states"]
         self.nr, self.nsel, self.nfz = meta["nr"], len(selected), meta["nfz"]
-        self.patterns = [(np.array(r), np.array(c)) for r, c in meta["patterns"]]
+        self.patterns = [(np.array(r, dtype=int), np.array(c, dtype=int)) for r, c in meta["patterns"]]
         self._library = ctypes.CDLL(str(fmi_loops.compiled(folder / "derivatives.c", f"derivatives-{model}-{key}",
                                                            ("-lm",))))
         self._functions = {}
@@ -123,6 +123,9 @@ class ModelDerivatives:
         nz0, nz1 = np.empty((count, len(rows0))), np.empty((count, len(rows1)))
         self._call("derivatives", t[flip], np.ascontiguousarray(x[flip], dtype=float), p, r, nz0, nz1, fz,
                    np.ascontiguousarray(group[flip]))
+        columns = np.asarray(columns, dtype=np.int64)
+        if len(np.unique(columns)) < len(columns):
+            raise ValueError(f"a selected column appears twice: {columns.tolist()}")
         key = columns.tobytes()
         if key not in self._placement:  # the nonzeros of df/dp in those columns (by column, rows rising)
             position = np.full(self.nsel, -1)
@@ -327,7 +330,7 @@ class PulseAdjoint:
         d = np.abs(x).max(axis=0)
         d = np.where(d > 0, d, 1.0)
         bound = np.abs(transposed * (d[:, None] / d[None, :])).sum(axis=-2).max(axis=-1)
-        doubtful = transposed[bound > limit]
+        doubtful = transposed[~(bound <= limit)]  # a NaN bound (0 * inf in the scaling) is doubtful too
         return float(np.abs(np.linalg.eigvals(doubtful)).max()) if len(doubtful) else 0.0
 
 
