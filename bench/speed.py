@@ -156,7 +156,9 @@ def print_tables(fmu_dir, small: bool):
     print("| case | product J | product s | peer | peer J | peer s | ratio product/peer |")
     print("|---|---|---|---|---|---|---|")
     effort_cases = [(300, 30.0)] + ([] if small else [(1000, 30.0), (3000, 30.0), (300, 300.0)])
-    for rows in (lambda: effort_rows(fmu_dir, effort_cases), lambda: pulse_rows(fmu_dir, [8] if small else [8, 16, 32]),
+    # the pulse rows first: the pulse multi-start forks this process, and IPOPT at N = 3000 leaves
+    # it 576 MB resident: a pool of 2 then takes 44 ms instead of 14 ms to fork, use and close
+    for rows in (lambda: pulse_rows(fmu_dir, [8] if small else [8, 16, 32]), lambda: effort_rows(fmu_dir, effort_cases),
                  lambda: command_rows(fmu_dir)):
         for case, j, t, peer, peer_j, t_peer in rows():
             print(f"| {case} | {'-' if j is None else f'{j:.6f}'} | {t:.3f} | {peer} | "

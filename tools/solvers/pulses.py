@@ -533,6 +533,19 @@ def _parent_hears_ctrl_c():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _return_free_memory():
+    """Give the heap's free pages back to the system before forking (glibc's malloc_trim; absent
+    elsewhere): a fork copies the page tables of all that is mapped. After IPOPT at N = 3000 in
+    the same process (576 MB resident), making a pool of 2, mapping 6 calls and closing it took
+    44 ms instead of 14 ms, 35 ms with the free pages given back (368 MB)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
 def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, history: list[float],
                          workers: int) -> list[tuple]:
     """The starts in forked processes, each on its copy of the open FMU instance. The monitor
@@ -542,6 +555,7 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
 
     context = multiprocessing.get_context("fork")
     shooting.adjoint  # made once here, not in each process
+    _return_free_memory()
     queue = context.SimpleQueue()
     _FORKED.update(shooting=shooting, problem=problem, queue=queue)
     iteration, done = 0, {}
