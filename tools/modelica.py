@@ -158,7 +158,12 @@ def offering_models() -> tuple[str, ...]:
 
 
 def _sources_stamp() -> tuple:
-    return tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in sorted(paths.MODELICA.rglob("*.mo")))
+    return _stamp(sorted(paths.MODELICA.rglob("*.mo")))
+
+
+def _stamp(files) -> tuple:
+    """(name, modification time, size) of each file: what the caches below are keyed by."""
+    return tuple((str(p), (st := p.stat()).st_mtime_ns, st.st_size) for p in files)
 
 
 @lru_cache(maxsize=2)
@@ -216,8 +221,7 @@ def source_key(model: str) -> str:
     end, pymoca and CasADi (the key of every cache entry made from the model)."""
     import fatigue_opt.build as build
 
-    files = sorted(paths.MODELICA.rglob("*.mo")) + sorted(Path(build.__file__).parent.glob("*.py"))
-    return _source_key(model, tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in files))
+    return _source_key(model, _sources_stamp() + _stamp(sorted(Path(build.__file__).parent.glob("*.py"))))
 
 
 @lru_cache(maxsize=32)

@@ -124,10 +124,10 @@ class ModelDerivatives:
         self._call("derivatives", t[flip], np.ascontiguousarray(x[flip], dtype=float), p, r, nz0, nz1, fz,
                    np.ascontiguousarray(group[flip]))
         columns = np.asarray(columns, dtype=np.int64)
-        if len(np.unique(columns)) < len(columns):
-            raise ValueError(f"a selected column appears twice: {columns.tolist()}")
         key = columns.tobytes()
         if key not in self._placement:  # the nonzeros of df/dp in those columns (by column, rows rising)
+            if len(np.unique(columns)) < len(columns):
+                raise ValueError(f"a selected column appears twice: {columns.tolist()}")
             position = np.full(self.nsel, -1)
             position[columns] = np.arange(len(columns))
             keep = np.flatnonzero(position[cols1] >= 0)
