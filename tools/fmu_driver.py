@@ -54,6 +54,11 @@ def _raw_functions(dll):
         "get_real": ("fmi2GetReal", [c_void_p, POINTER(c_uint), c_size_t, c_void_p]),
         "set_real": ("fmi2SetReal", [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_double)]),
         "set_time": ("fmi2SetTime", [c_void_p, c_double]),
+        "set_integer": ("fmi2SetInteger", [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_int)]),
+        "reset": ("fmi2Reset", [c_void_p]),
+        "setup_experiment": ("fmi2SetupExperiment", [c_void_p, c_int, c_double, c_double, c_int, c_double]),
+        "enter_initialization": ("fmi2EnterInitializationMode", [c_void_p]),
+        "exit_initialization": ("fmi2ExitInitializationMode", [c_void_p]),
     }
     for attribute, (name, argtypes) in specs.items():
         function = getattr(dll, name)
@@ -157,6 +162,7 @@ class FmuInstance:
         # for loops in C (fatigue_opt.solvers.fmi_loops): the library's own FMI 2.0 functions
         self.address = {name: cast(getattr(self.fmu.dll, name), c_void_p).value for name in ADDRESSED}
         self.tolerance, self.stop_time, self.parameters = tolerance, stop_time, dict(parameters)
+        self._assignments = {}
         self.initialize()
 
     def _call(self, call):
@@ -172,23 +178,35 @@ class FmuInstance:
     def initialize(self, parameters: dict | None = None):
         """(Re)start at t = 0 with the given parameter values."""
         params = self.parameters if parameters is None else parameters
-        f = self.fmu
-        self._call(lambda: f.fmi2Reset(self.c))
-        self._call(lambda: f.setupExperiment(tolerance=self.tolerance, startTime=0.0, stopTime=self.stop_time))
-        reals = {k: v for k, v in params.items() if self.file.variables[k].type == "Real"} if params else {}
-        ints = {k: v for k, v in params.items() if self.file.variables[k].type == "Integer"} if params else {}
-        for name in params:
-            self.file.vr(name)
-        if reals:
-            self._call(lambda: f.setReal([self.file.vr(k) for k in reals], [float(v) for v in reals.values()]))
-        if ints:
-            self._call(lambda: f.setInteger([self.file.vr(k) for k in ints], [int(v) for v in ints.values()]))
-        self._call(f.enterInitializationMode)
-        self._call(f.exitInitializationMode)
+        raw, c = self._raw, self.c
+        real_refs, real_names, int_refs, int_names = self._assignment(tuple(params))
+        self.check(raw.reset(c), "fmi2Reset")
+        self.check(raw.setup_experiment(c, self.tolerance is not None, self.tolerance or 0.0, 0.0,
+                                        self.stop_time is not None, self.stop_time or 0.0), "fmi2SetupExperiment")
+        if real_names:
+            values = (c_double * len(real_names))(*[float(params[k]) for k in real_names])
+            self.check(raw.set_real(c, real_refs, len(real_names), values), "fmi2SetReal")
+        if int_names:
+            values = (c_int * len(int_names))(*[int(params[k]) for k in int_names])
+            self.check(raw.set_integer(c, int_refs, len(int_names), values), "fmi2SetInteger")
+        self.check(raw.enter_initialization(c), "fmi2EnterInitializationMode")
+        self.check(raw.exit_initialization(c), "fmi2ExitInitializationMode")
         if self.kind == "ME":
             info = fmi2EventInfo()
-            self._call(lambda: f.fmi2NewDiscreteStates(self.c, byref(info)))
-            self._call(f.enterContinuousTimeMode)
+            self._call(lambda: self.fmu.fmi2NewDiscreteStates(self.c, byref(info)))
+            self._call(self.fmu.enterContinuousTimeMode)
+
+    def _assignment(self, names: tuple[str, ...]):
+        """The value references of the Real and the Integer parameters among `names`, and those
+        names: the same names at every initialize of a train, so they are looked up once."""
+        if names not in self._assignments:
+            refs = [self.file.vr(name) for name in names]  # an unknown name fails here, with its name
+            kinds = [self.file.variables[name].type for name in names]
+            real = [(r, n) for r, n, k in zip(refs, names, kinds) if k == "Real"]
+            integer = [(r, n) for r, n, k in zip(refs, names, kinds) if k == "Integer"]
+            self._assignments[names] = ((c_uint * len(real))(*[r for r, _ in real]), [n for _, n in real],
+                                        (c_uint * len(integer))(*[r for r, _ in integer]), [n for _, n in integer])
+        return self._assignments[names]
 
     # fast paths: the hot loops call the library directly, with arrays allocated once ----
 

@@ -98,7 +98,8 @@ int jacobian_sweep(void *c, void *set_time_, void *set_states_, void *set_real_,
     return status;
 }
 
-/* Samples of `refs` at t = edges[0] and at `per_interval` equal steps of each interval. */
+/* Samples of `refs` at t = edges[0] and at `per_interval` equal steps of each interval, with
+ * the input set to u[k] on interval k (without an input, u NULL, nothing is set). */
 int sample_sweep(void *c, void *do_step_, void *set_real_, void *get_real_, unsigned input_ref, int n,
                  const double *edges, const double *u, int per_interval, const unsigned *refs, int n_refs,
                  double *times, double *rows) {
@@ -110,7 +111,7 @@ int sample_sweep(void *c, void *do_step_, void *set_real_, void *get_real_, unsi
     times[0] = t;
     WORST(status, get_real(c, refs, (size_t)n_refs, rows));
     for (k = 0; k < n; k++) {
-        WORST(status, set_real(c, &input_ref, 1, &u[k]));
+        if (u) WORST(status, set_real(c, &input_ref, 1, &u[k]));
         t = edges[k];
         for (j = 1; j <= per_interval; j++) {
             double end = j == per_interval ? edges[k + 1]
@@ -126,10 +127,11 @@ int sample_sweep(void *c, void *do_step_, void *set_real_, void *get_real_, unsi
 }
 
 /* The costate of a Mayer objective, backward over P collocation panels, and the gradient per
- * panel: for each panel p (in backward time, stage i at index i) solve the collocation system
- * (I - h A (x) N) [G g] = [1 (x) I, h A d] by Gaussian elimination with partial pivoting, step
- * lam <- Phi lam + phi with Phi = I + h sum_j b_j N_j G_j and phi = h sum_j b_j (N_j g_j + d_j),
- * and integrate, for each of nu controls, h sum_j b_j (lam_j . fu_j + fq_j).
+ * panel: for each panel p from the last (in backward time, stage i at index i), with lam its
+ * end value, solve the collocation system (I - h A (x) N) Lam = 1 (x) lam + h A d for the stage
+ * costates Lam by Gaussian elimination with partial pivoting, step
+ * lam <- lam + h sum_j b_j (N_j Lam_j + d_j), and integrate, for each of nu controls,
+ * h sum_j b_j (Lam_j . fu_j + fq_j). (lam enters linearly: one right-hand side per panel.)
  * N: (P, s, na, na), d: (P, s, na), h: (P); fu: its nonzeros (P, s, nnz), nonzero k in row
  * fu_rows[k] and column fu_cols[k] (ordered by row within a column, so that each sum runs as
  * over the dense column); fq: (P, s, nu) or NULL (zero); lam: (na) in, lam(0) out;
@@ -138,93 +140,66 @@ int sample_sweep(void *c, void *do_step_, void *set_real_, void *get_real_, unsi
 int costate_sweep(int P, int s, int na, int nu, const double *gauss_a, const double *gauss_b, const double *N,
                   const double *d, const double *fu, int nnz, const int *fu_rows, const int *fu_cols,
                   const double *fq, const double *h, double *lam, double *per_panel, double *boundary) {
-    int m = s * na, w = na + 1, p, i, j, a, b, r, col, k;
-    size_t per = (size_t)m * w + (size_t)na * w; /* [G g] and [Phi phi] of a panel */
-    double *store = malloc(sizeof(double) * (per * (size_t)P + (size_t)m * (m + w) + 3 * (size_t)na + (size_t)nu));
-    double *K, *next, *end, *stage, *dot;
-    if (!store) return -1;
-    K = store + per * (size_t)P;
-    next = K + (size_t)m * (m + w);
-    end = next + na;
-    stage = end + na;
-    dot = stage + na;
-    for (p = 0; p < P; p++) {
+    int m = s * na, w = m + 1, p, i, j, a, b, r, col, k;
+    double *K = malloc(sizeof(double) * ((size_t)m * w + (size_t)m + (size_t)nu)); /* [K | rhs], row-major */
+    double *stage, *dot;
+    if (!K) return -1;
+    stage = K + (size_t)m * w;
+    dot = stage + m;
+    for (p = P - 1; p >= 0; p--) {
         const double *Np = N + (size_t)p * s * na * na, *dp = d + (size_t)p * s * na;
-        double *sol = store + per * (size_t)p, *Phi = sol + (size_t)m * w, hp = h[p];
-        /* augmented matrix [K | rhs], row-major with m + w columns */
+        const double *fup = fu + (size_t)p * s * nnz, *fqp = fq ? fq + (size_t)p * s * nu : NULL;
+        double *out = per_panel + (size_t)p * nu, hp = h[p];
+        if (boundary) memcpy(boundary + (size_t)p * na, lam, sizeof(double) * na);
         for (i = 0; i < s; i++)
             for (a = 0; a < na; a++) {
-                double *row = K + (size_t)(i * na + a) * (m + w);
+                double *row = K + (size_t)(i * na + a) * w, v = 0.0;
                 for (j = 0; j < s; j++)
                     for (b = 0; b < na; b++)
                         row[j * na + b] = (i == j && a == b ? 1.0 : 0.0) - hp * (gauss_a[i * s + j] * Np[(j * na + a) * na + b]);
-                for (b = 0; b < na; b++) row[m + b] = a == b ? 1.0 : 0.0;
-                row[m + na] = 0.0;
-                for (j = 0; j < s; j++) row[m + na] += gauss_a[i * s + j] * dp[j * na + a];
-                row[m + na] *= hp;
+                for (j = 0; j < s; j++) v += gauss_a[i * s + j] * dp[j * na + a];
+                row[m] = lam[a] + hp * v;
             }
         for (col = 0; col < m; col++) {
             int pivot = col;
             for (r = col + 1; r < m; r++)
-                if (fabs(K[(size_t)r * (m + w) + col]) > fabs(K[(size_t)pivot * (m + w) + col])) pivot = r;
-            if (K[(size_t)pivot * (m + w) + col] == 0.0) { free(store); return -1; }
+                if (fabs(K[(size_t)r * w + col]) > fabs(K[(size_t)pivot * w + col])) pivot = r;
+            if (K[(size_t)pivot * w + col] == 0.0) { free(K); return -1; }
             if (pivot != col)
-                for (j = 0; j < m + w; j++) {
-                    double t = K[(size_t)col * (m + w) + j];
-                    K[(size_t)col * (m + w) + j] = K[(size_t)pivot * (m + w) + j];
-                    K[(size_t)pivot * (m + w) + j] = t;
+                for (j = col; j < w; j++) {
+                    double t = K[(size_t)col * w + j];
+                    K[(size_t)col * w + j] = K[(size_t)pivot * w + j];
+                    K[(size_t)pivot * w + j] = t;
                 }
             for (r = col + 1; r < m; r++) {
-                double f = K[(size_t)r * (m + w) + col] / K[(size_t)col * (m + w) + col];
+                double f = K[(size_t)r * w + col] / K[(size_t)col * w + col];
                 if (f != 0.0)
-                    for (j = col; j < m + w; j++) K[(size_t)r * (m + w) + j] -= f * K[(size_t)col * (m + w) + j];
+                    for (j = col; j < w; j++) K[(size_t)r * w + j] -= f * K[(size_t)col * w + j];
             }
         }
-        for (r = m - 1; r >= 0; r--)
-            for (j = 0; j < w; j++) {
-                double v = K[(size_t)r * (m + w) + m + j];
-                for (col = r + 1; col < m; col++) v -= K[(size_t)r * (m + w) + col] * sol[(size_t)col * w + j];
-                sol[(size_t)r * w + j] = v / K[(size_t)r * (m + w) + r];
-            }
-        /* [Phi phi] = [I 0] + h sum_j b_j (N_j [G_j g_j] + [0 d_j]) */
-        for (a = 0; a < na; a++)
-            for (col = 0; col < w; col++) {
-                double v = 0.0;
-                for (j = 0; j < s; j++) {
-                    double t = 0.0;
-                    for (b = 0; b < na; b++) t += Np[(j * na + a) * na + b] * sol[(size_t)(j * na + b) * w + col];
-                    if (col == na) t += dp[j * na + a];
-                    v += gauss_b[j] * t;
-                }
-                Phi[a * w + col] = (col == a ? 1.0 : 0.0) + hp * v;
-            }
-    }
-    for (p = P - 1; p >= 0; p--) {
-        const double *sol = store + per * (size_t)p, *Phi = sol + (size_t)m * w;
-        const double *fup = fu + (size_t)p * s * nnz, *fqp = fq ? fq + (size_t)p * s * nu : NULL;
-        double *out = per_panel + (size_t)p * nu;
-        memcpy(end, lam, sizeof(double) * na);
-        if (boundary) memcpy(boundary + (size_t)p * na, lam, sizeof(double) * na);
+        for (r = m - 1; r >= 0; r--) {
+            double v = K[(size_t)r * w + m];
+            for (col = r + 1; col < m; col++) v -= K[(size_t)r * w + col] * stage[col];
+            stage[r] = v / K[(size_t)r * w + r];
+        }
         for (k = 0; k < nu; k++) out[k] = 0.0;
         for (j = 0; j < s; j++) {
-            for (a = 0; a < na; a++) { /* the costate at stage j: G_j lam_end + g_j */
-                double v = sol[(size_t)(j * na + a) * w + na];
-                for (b = 0; b < na; b++) v += sol[(size_t)(j * na + a) * w + b] * end[b];
-                stage[a] = v;
-            }
             for (k = 0; k < nu; k++) dot[k] = 0.0;
-            for (k = 0; k < nnz; k++) dot[fu_cols[k]] += stage[fu_rows[k]] * fup[j * nnz + k];
+            for (k = 0; k < nnz; k++) dot[fu_cols[k]] += stage[j * na + fu_rows[k]] * fup[j * nnz + k];
             for (k = 0; k < nu; k++) out[k] += gauss_b[j] * (dot[k] + (fqp ? fqp[j * nu + k] : 0.0));
         }
-        for (k = 0; k < nu; k++) out[k] *= h[p];
+        for (k = 0; k < nu; k++) out[k] *= hp;
         for (a = 0; a < na; a++) {
-            double t = Phi[a * w + na];
-            for (b = 0; b < na; b++) t += Phi[a * w + b] * end[b];
-            next[a] = t;
+            double v = 0.0;
+            for (j = 0; j < s; j++) {
+                double t = dp[j * na + a];
+                for (b = 0; b < na; b++) t += Np[(j * na + a) * na + b] * stage[j * na + b];
+                v += gauss_b[j] * t;
+            }
+            lam[a] += hp * v;
         }
-        memcpy(lam, next, sizeof(double) * na);
     }
-    free(store);
+    free(K);
     return 0;
 }
 

@@ -27,6 +27,8 @@ from fatigue_opt.modelica import declaration
 from fatigue_opt.problems import GAP_TOLERANCE, PulseProblem
 from fatigue_opt.progress import Monitor
 from fatigue_opt.solution import Solution
+from fatigue_opt.solvers import fmi_loops
+from fatigue_opt.solvers.fmi_loops import doubles
 from fatigue_opt.solvers.pulse_gradient import TrainGradient
 from fatigue_opt.solvers.run import Outcome, Sample, run
 
@@ -243,11 +245,11 @@ class PulseShooting:
         names = trajectory_names(self.problem.model)
         refs = cs.refs(names)
         grid = sample_times(times, T, samples)
-        rows = [cs.get_real(refs).copy()]
-        for start, end in zip(grid[:-1], grid[1:]):
-            cs.step(start, end - start)
-            rows.append(cs.get_real(refs).copy())
-        values = np.array(rows)
+        sampled, values = np.empty(len(grid)), np.empty((len(grid), len(names)))
+        cs.check(fmi_loops.library().sample_sweep(cs.c, cs.address["fmi2DoStep"], cs.address["fmi2SetReal"],
+                                                  cs.address["fmi2GetReal"], 0, len(grid) - 1, doubles(grid), None,
+                                                  1, refs, len(names), doubles(sampled), doubles(values)),
+                 "sample_sweep")
         return {"time": grid, **{n: values[:, i] for i, n in enumerate(names)}}
 
     def close(self):
