@@ -113,3 +113,34 @@ def test_the_compiled_derivatives_with_their_frozen_work_equal_the_jacobians_of_
         np.testing.assert_allclose(dense, B, rtol=1e-12, atol=1e-12 * max(np.abs(B).max(), 1e-300))
     fz, _, group = derivatives._frozen(t, p, tau)
     assert len(fz) > len(np.unique(r.sum(axis=1)))  # the span after the last pulse was split
+
+
+def test_the_stiffness_bounds_bound_every_spectral_radius_and_keep_a_nan():
+    """fmi_loops.scaled_bounds, which spares the panels' check its eigenvalues, against numpy's
+    eigenvalues: on random sparse matrices (so that many are block triangular) it is never
+    below a spectral radius; a NaN entry gives a NaN bound (that panel is then doubtful); where
+    the plain scaled bound is within the limit it is that bound."""
+    from fatigue_opt.solvers import fmi_loops
+    from fatigue_opt.solvers.fmi_loops import doubles
+
+    rng = np.random.default_rng(1)
+    for trial in range(600):
+        panels, stages, nx = int(rng.integers(1, 20)), 3, int(rng.integers(1, 8))
+        N = rng.standard_normal((panels, stages, nx, nx)) * 10.0 ** rng.integers(-3, 3, (panels, stages, nx, nx))
+        N *= rng.random(N.shape) < rng.uniform(0.2, 0.9)
+        if trial % 11 == 0:
+            N[rng.integers(panels), 1, rng.integers(nx), rng.integers(nx)] = np.nan
+        x = rng.standard_normal((panels * stages, nx)) * 10.0 ** rng.integers(-3, 3, nx)
+        limit = rng.uniform(0.1, 5.0)
+        bound = np.empty(panels)
+        assert fmi_loops.library().scaled_bounds(panels, stages * nx * nx, nx * nx, nx, doubles(N), len(x),
+                                                 doubles(x), limit, doubles(bound)) == 0
+        middle = N[:, 1]
+        nan = np.isnan(middle).any(axis=(1, 2))
+        assert np.isnan(bound[nan]).all()
+        radius = np.array([np.abs(np.linalg.eigvals(m)).max() for m in middle[~nan]])
+        assert (radius <= bound[~nan] * (1 + 1e-12)).all()
+        d = np.abs(x).max(axis=0)
+        plain = np.abs(middle * (d[:, None] / d[None, :])).sum(axis=-2).max(axis=-1)
+        within = ~nan & (plain <= limit)
+        np.testing.assert_allclose(bound[within], plain[within], rtol=1e-13, atol=0)

@@ -203,6 +203,62 @@ int costate_sweep(int P, int s, int na, int nu, const double *gauss_a, const dou
     return 0;
 }
 
+/* Bounds on the spectral radii of P matrices J_p (n, n), given transposed, M_p = J_p' at
+ * M + first + p * stride: out[p] = ||D^-1 J_p D||_inf, D = diag(d), d the largest |x| of each
+ * state over the `points` rows of x (1 where that is 0 or NaN). Where that exceeds `limit`, the
+ * bound of J_p's diagonal blocks instead: ordered by the strongly connected components of its
+ * nonzeros, J_p is block triangular, and its eigenvalues are those of the blocks (n <= 32).
+ * NaN where a sum of the whole J_p is. */
+#define MAX_BLOCK_STATES 32
+static double scaled_row_sums(const double *Mp, int n, const double *d, const unsigned char *same) {
+    double best = 0.0;
+    int a, b;
+    for (b = 0; b < n; b++) {
+        double sum = 0.0;
+        for (a = 0; a < n; a++)
+            if (!same || same[b * n + a]) sum += fabs(Mp[a * n + b]) * d[a];
+        sum /= d[b];
+        if (sum != sum) return sum;
+        if (sum > best) best = sum;
+    }
+    return best;
+}
+
+int scaled_bounds(int P, int stride, int first, int n, const double *M, int points, const double *x, double limit,
+                  double *out) {
+    double *d = malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
+    unsigned char reach[MAX_BLOCK_STATES * MAX_BLOCK_STATES], same[MAX_BLOCK_STATES * MAX_BLOCK_STATES];
+    int p, i, a, b, k;
+    if (!d) return -1;
+    for (a = 0; a < n; a++) {
+        double largest = 0.0;
+        int nan = 0;
+        for (i = 0; i < points; i++) {
+            double v = fabs(x[(size_t)i * n + a]);
+            if (v != v) nan = 1;
+            else if (v > largest) largest = v;
+        }
+        d[a] = nan || !(largest > 0.0) ? 1.0 : largest;
+    }
+    for (p = 0; p < P; p++) {
+        const double *Mp = M + first + (size_t)p * stride;
+        out[p] = scaled_row_sums(Mp, n, d, NULL);
+        if (out[p] <= limit || out[p] != out[p] || n > MAX_BLOCK_STATES) continue; /* a NaN stays */
+        /* reach[b * n + a]: state b's derivative depends on state a, through any chain */
+        for (b = 0; b < n; b++)
+            for (a = 0; a < n; a++) reach[b * n + a] = a == b || Mp[a * n + b] != 0.0;
+        for (k = 0; k < n; k++)
+            for (b = 0; b < n; b++)
+                if (reach[b * n + k])
+                    for (a = 0; a < n; a++) reach[b * n + a] |= reach[k * n + a];
+        for (b = 0; b < n; b++)
+            for (a = 0; a < n; a++) same[b * n + a] = reach[b * n + a] && reach[a * n + b];
+        out[p] = scaled_row_sums(Mp, n, d, same);
+    }
+    free(d);
+    return 0;
+}
+
 /* A CasADi-generated function f(arg, res, iw, w, mem) at each of `points` nodes, its inputs
  * (time, states, parameters, relations and, unless fz is NULL, a fifth: the frozen values of
  * the node's group, fz + group[i] * nfz; then the relations are the group's too, r + group[i]

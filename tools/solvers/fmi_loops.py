@@ -22,8 +22,7 @@ SOURCE = Path(__file__).with_name("fmi_loops.c")
 # no contraction into fused multiply-adds: the communication points must be the Python ones
 FLAGS = ["-O2", "-shared", "-fPIC", "-ffp-contract=off", "-fno-fast-math"]
 
-_D = POINTER(c_double)
-_I = POINTER(c_int)
+_D = _I = c_void_p  # numpy arrays, by their address (doubles, ints)
 _U = POINTER(c_uint)
 _SIGNATURES = {
     "forward_sweep": [c_void_p, c_void_p, c_void_p, c_uint, c_int, _D, _D],
@@ -33,6 +32,7 @@ _SIGNATURES = {
                        _U, c_int, _U, c_int, _D],
     "sample_sweep": [c_void_p, c_void_p, c_void_p, c_void_p, c_uint, c_int, _D, _D, c_int, _U, c_int, _D, _D],
     "costate_sweep": [c_int, c_int, c_int, c_int, _D, _D, _D, _D, _D, c_int, _I, _I, _D, _D, _D, _D, _D],
+    "scaled_bounds": [c_int, c_int, c_int, c_int, _D, c_int, _D, c_double, _D],
     "casadi_sweep": [c_void_p, POINTER(c_longlong), c_int, _D, _D, c_int, _D, _D, c_int, _D, c_int, _I, _D, c_int, _D,
                      c_int],
 }
@@ -65,16 +65,24 @@ def library() -> ctypes.CDLL:
     return lib
 
 
-def doubles(a: np.ndarray):
-    return _pointer(a, np.float64, _D)
+class _Address(c_void_p):
+    """An array's address that keeps the array alive as long as the argument is (a temporary
+    array passed to a C loop lives through the call)."""
+    __slots__ = ("array",)
 
 
-def ints(a: np.ndarray):
-    return _pointer(a, np.intc, _I)
+def doubles(a: np.ndarray) -> _Address:
+    return _pointer(a, np.float64)
 
 
-def _pointer(a: np.ndarray, dtype, pointer):
+def ints(a: np.ndarray) -> _Address:
+    return _pointer(a, np.intc)
+
+
+def _pointer(a: np.ndarray, dtype) -> _Address:
     """The C loops read arrays as flat, row-major memory: anything else would be read wrong silently."""
     if a.dtype != dtype or not a.flags.c_contiguous:
         raise ValueError(f"a C loop needs a row-major {np.dtype(dtype)} array, not {a.dtype} {a.flags.c_contiguous=}")
-    return a.ctypes.data_as(pointer)
+    address = _Address(a.__array_interface__["data"][0])
+    address.array = a
+    return address

@@ -318,19 +318,23 @@ class PulseAdjoint:
             f = model.rhs(np.tile(at, 2), np.tile(end_x[last], (2, 1)), p, np.vstack([before, after]))
             jumps = f[: len(inside)] - f[len(inside):]
             gradient += np.einsum("j,jc->c", np.einsum("ja,ja->j", boundary[last], jumps), dtau[inside])
-        return value, gradient, self._stiffness(N[:, 1], node_x)  # at the panels' middle nodes
+        return value, gradient, self._stiffness(N, node_x)
 
-    def _stiffness(self, transposed, x) -> float:
-        """The largest spectral radius of df/dx (given transposed) where it may exceed the
-        panels' limit PANEL_STIFFNESS / longest, else a value within it. A panel's eigenvalues
-        are computed only where the bound ||D^-1 df/dx D||_inf, D the states' magnitudes on the
-        train x, does not already keep them within the limit (on the Ding trains it is the
-        spectral radius 1/tau_c itself at almost every panel)."""
+    def _stiffness(self, N, x) -> float:
+        """The largest spectral radius of df/dx where it may exceed the panels' limit
+        PANEL_STIFFNESS / longest, else a value within it, at the panels' middle nodes (N: df/dx
+        transposed at the nodes, (panels, stages, nx, nx)). A panel's eigenvalues are computed
+        only where a bound (fmi_loops.scaled_bounds: ||D^-1 df/dx D||_inf, D the states'
+        magnitudes on the train x, or that of df/dx's diagonal blocks) does not already keep them
+        within the limit. On the Ding trains it is the spectral radius 1/tau_c itself at every
+        panel: before the second pulse C_N is a block of its own."""
         limit = PANEL_STIFFNESS * (1 + 1e-9) / self.longest
-        d = np.abs(x).max(axis=0)
-        d = np.where(d > 0, d, 1.0)
-        bound = np.abs(transposed * (d[:, None] / d[None, :])).sum(axis=-2).max(axis=-1)
-        doubtful = transposed[~(bound <= limit)]  # a NaN bound (0 * inf in the scaling) is doubtful too
+        panels, stages, nx, _ = N.shape
+        bound = np.empty(panels)
+        if fmi_loops.library().scaled_bounds(panels, stages * nx * nx, nx * nx, nx, doubles(N), len(x), doubles(x),
+                                             limit, doubles(bound)):
+            raise MemoryError("the stiffness bounds of the pulse costate")
+        doubtful = N[:, 1][~(bound <= limit)]  # a NaN bound (0 * inf in the scaling) is doubtful too
         return float(np.abs(np.linalg.eigvals(doubtful)).max()) if len(doubtful) else 0.0
 
 
