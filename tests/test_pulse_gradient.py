@@ -111,8 +111,7 @@ def test_the_compiled_derivatives_with_their_frozen_work_equal_the_jacobians_of_
         dense = np.zeros((len(x0), len(columns)))
         dense[rows, places] = fu[k]
         np.testing.assert_allclose(dense, B, rtol=1e-12, atol=1e-12 * max(np.abs(B).max(), 1e-300))
-    fz, _, group = derivatives._frozen(t, p, tau)
-    assert len(fz) > len(np.unique(r.sum(axis=1)))  # the span after the last pulse was split
+    assert derivatives.groups > len(np.unique(r.sum(axis=1)))  # the span after the last pulse was split
 
 
 def test_the_stiffness_bounds_bound_every_spectral_radius_and_keep_a_nan():

@@ -259,19 +259,16 @@ int scaled_bounds(int P, int stride, int first, int n, const double *M, int poin
     return 0;
 }
 
-/* A CasADi-generated function f(arg, res, iw, w, mem) at each of `points` nodes, its inputs
- * (time, states, parameters, relations and, unless fz is NULL, a fifth: the frozen values of
- * the node's group, fz + group[i] * nfz; then the relations are the group's too, r + group[i]
- * * nr) and outputs strided per node; sz: its work sizes
+/* A CasADi-generated function f(arg, res, iw, w, mem) of (time, states, parameters, relations)
+ * at each of `points` nodes, its inputs and outputs strided per node; sz: its work sizes
  * (arg, res, iw, w). Returns f's status, or -1 if memory runs out. */
 typedef long long casadi_int;
 typedef int (*CasadiFunction)(const double **, double **, casadi_int *, double *, int);
 
 int casadi_sweep(void *function, const casadi_int *sz, int points, const double *t, const double *x, int nx,
-                 const double *p, const double *r, int nr, const double *fz, int nfz, const int *group,
-                 double *out0, int n0, double *out1, int n1) {
+                 const double *p, const double *r, int nr, double *out0, int n0, double *out1, int n1) {
     CasadiFunction f = (CasadiFunction)function;
-    const double **arg = malloc(sizeof(double *) * (size_t)(sz[0] > 5 ? sz[0] : 5));
+    const double **arg = malloc(sizeof(double *) * (size_t)(sz[0] > 4 ? sz[0] : 4));
     double **res = malloc(sizeof(double *) * (size_t)(sz[1] > 2 ? sz[1] : 2));
     casadi_int *iw = malloc(sizeof(casadi_int) * (size_t)(sz[2] + 1));
     double *w = malloc(sizeof(double) * (size_t)(sz[3] + 1));
@@ -281,12 +278,70 @@ int casadi_sweep(void *function, const casadi_int *sz, int points, const double 
         arg[0] = t + i;
         arg[1] = x + (size_t)i * nx;
         arg[2] = p;
-        arg[3] = r + (size_t)(fz ? group[i] : i) * nr;
-        if (fz) arg[4] = fz + (size_t)group[i] * nfz;
+        arg[3] = r + (size_t)i * nr;
         res[0] = out0 + (size_t)i * n0;
         res[1] = out1 + (size_t)i * n1;
         status = f(arg, res, iw, w, 0);
     }
     free(arg); free(res); free(iw); free(w);
+    return status;
+}
+
+/* df/dx transposed (N: points, nx, nx, dense) and the nonzeros keep[] of df/dp (fu: points,
+ * nkeep) at the nodes t (rising, none on an event; x: points, nx) of panels of `stages` nodes
+ * each, written with each panel's stages in reverse order (costate_sweep's). The derivatives
+ * function d(t, x, p, r, fz) gives df/dx's nonzeros (nnz0, at rows0, cols0) and df/dp's (nnz1);
+ * it reads the frozen work fz of frozen(te, x, p, r) -> (fz, rate), computed once per group
+ * of nodes: a group starts where the relations r = (t >= tau) change, or where |t - te| * rate
+ * would exceed 1 (te its first node), so that the shared exponential stays within
+ * exp(+-FOLD_HORIZON) (fmu_build/frozen.py). groups[0]: how many groups there were.
+ * Returns the functions' first nonzero status, or -1 if memory runs out. */
+int model_jacobians(void *frozen_, const casadi_int *frozen_sz, void *derivatives_, const casadi_int *derivatives_sz,
+                    int points, int stages, const double *t, const double *x, int nx, const double *p,
+                    const double *tau, int nr, int nfz, int nnz0, const int *rows0, const int *cols0, int nnz1,
+                    int nkeep, const int *keep, double *N, double *fu, int *groups) {
+    CasadiFunction frozen = (CasadiFunction)frozen_, derivatives = (CasadiFunction)derivatives_;
+    casadi_int n_arg = frozen_sz[0] > derivatives_sz[0] ? frozen_sz[0] : derivatives_sz[0];
+    casadi_int n_res = frozen_sz[1] > derivatives_sz[1] ? frozen_sz[1] : derivatives_sz[1];
+    casadi_int n_iw = frozen_sz[2] > derivatives_sz[2] ? frozen_sz[2] : derivatives_sz[2];
+    casadi_int n_w = frozen_sz[3] > derivatives_sz[3] ? frozen_sz[3] : derivatives_sz[3];
+    const double **arg = malloc(sizeof(double *) * (size_t)(n_arg > 5 ? n_arg : 5));
+    double **res = malloc(sizeof(double *) * (size_t)(n_res > 2 ? n_res : 2));
+    casadi_int *iw = malloc(sizeof(casadi_int) * (size_t)(n_iw + 1));
+    double *w = malloc(sizeof(double) * (size_t)(n_w + 1));
+    double *scratch = malloc(sizeof(double) * (size_t)(2 * nr + nfz + nx + nnz0 + nnz1 + 2));
+    double *r, *r_group, *fz, *zeros, *nz0, *nz1, rate = 0.0, te = 0.0;
+    int i, j, k, status = 0, count = 0;
+    if (!arg || !res || !iw || !w || !scratch) {
+        free(arg); free(res); free(iw); free(w); free(scratch);
+        return -1;
+    }
+    r = scratch; r_group = r + nr; fz = r_group + nr; zeros = fz + nfz; nz0 = zeros + nx; nz1 = nz0 + nnz0;
+    for (j = 0; j < nx; j++) zeros[j] = 0.0;
+    for (j = 0; j < nr; j++) r_group[j] = 0.0;
+    memset(N, 0, sizeof(double) * (size_t)points * nx * nx);
+    for (i = 0; i < points && !status; i++) {
+        int out = (i / stages) * stages + (stages - 1 - i % stages), changed = count == 0;
+        for (j = 0; j < nr; j++) {
+            r[j] = t[i] >= tau[j] ? 1.0 : 0.0;
+            if (r[j] != r_group[j]) changed = 1;
+        }
+        if (changed || !(fabs(t[i] - te) * rate <= 1.0)) {
+            memcpy(r_group, r, sizeof(double) * (size_t)nr);
+            te = t[i];
+            arg[0] = &te; arg[1] = zeros; arg[2] = p; arg[3] = r_group;
+            res[0] = fz; res[1] = &rate;
+            status = frozen(arg, res, iw, w, 0);
+            count++;
+            if (status) break;
+        }
+        arg[0] = t + i; arg[1] = x + (size_t)i * nx; arg[2] = p; arg[3] = r_group; arg[4] = fz;
+        res[0] = nz0; res[1] = nz1;
+        status = derivatives(arg, res, iw, w, 0);
+        for (k = 0; k < nnz0; k++) N[(size_t)out * nx * nx + (size_t)cols0[k] * nx + rows0[k]] = nz0[k];
+        for (k = 0; k < nkeep; k++) fu[(size_t)out * nkeep + k] = nz1[keep[k]];
+    }
+    groups[0] = count;
+    free(arg); free(res); free(iw); free(w); free(scratch);
     return status;
 }

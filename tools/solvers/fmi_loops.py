@@ -33,8 +33,9 @@ _SIGNATURES = {
     "sample_sweep": [c_void_p, c_void_p, c_void_p, c_void_p, c_uint, c_int, _D, _D, c_int, _U, c_int, _D, _D],
     "costate_sweep": [c_int, c_int, c_int, c_int, _D, _D, _D, _D, _D, c_int, _I, _I, _D, _D, _D, _D, _D],
     "scaled_bounds": [c_int, c_int, c_int, c_int, _D, c_int, _D, c_double, _D],
-    "casadi_sweep": [c_void_p, POINTER(c_longlong), c_int, _D, _D, c_int, _D, _D, c_int, _D, c_int, _I, _D, c_int, _D,
-                     c_int],
+    "model_jacobians": [c_void_p, POINTER(c_longlong), c_void_p, POINTER(c_longlong), c_int, c_int, _D, _D, c_int, _D,
+                        _D, c_int, c_int, c_int, _I, _I, c_int, c_int, _I, _D, _D, _I],
+    "casadi_sweep": [c_void_p, POINTER(c_longlong), c_int, _D, _D, c_int, _D, _D, c_int, _D, c_int, _D, c_int],
 }
 
 

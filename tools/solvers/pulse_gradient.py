@@ -42,10 +42,10 @@ class ModelDerivatives:
     """df/dx and df/dp_selected (nonzeros), f, and the event times tau(p) with dtau/dp_selected
     of a model, as compiled C built from its Modelica source once and then kept in the cache
     (paths.cache_dir) under modelica.source_key and the selection. Each is a CasADi function of
-    (t, x, p, r), called at many points in one Python call (fmi_loops.casadi_sweep). The
-    derivatives also read the work that changes only with the relations (the compiler's frozen
-    pass, fmu_build/frozen.py): computed once per group of nodes, they cost one exp per node
-    instead of one per pulse slot."""
+    (t, x, p, r), called at many points in one Python call (fmi_loops.casadi_sweep and
+    model_jacobians). The derivatives also read the work that changes only with the relations
+    (the compiler's frozen pass, fmu_build/frozen.py): computed once per group of nodes, they cost
+    one exp per node instead of one per pulse slot."""
 
     FORMAT = "4"  # of the cached folder: bump when _build writes something else
 
@@ -57,7 +57,7 @@ class ModelDerivatives:
         meta = json.loads((folder / "meta.json").read_text())
         self.parameters, self.defaults, self.states = meta["parameters"], meta["defaults"], meta["states"]
         self.nr, self.nsel, self.nfz = meta["nr"], len(selected), meta["nfz"]
-        self.patterns = [(np.array(r, dtype=int), np.array(c, dtype=int)) for r, c in meta["patterns"]]
+        self.patterns = [(np.array(r, dtype=np.intc), np.array(c, dtype=np.intc)) for r, c in meta["patterns"]]
         self._library = ctypes.CDLL(str(fmi_loops.compiled(folder / "derivatives.c", f"derivatives-{model}-{key}",
                                                            ("-lm",))))
         self._functions = {}
@@ -66,35 +66,15 @@ class ModelDerivatives:
             getattr(self._library, f"{name}_work")(*[ctypes.byref(v) for v in sizes])
             self._functions[name] = (ctypes.cast(getattr(self._library, name), ctypes.c_void_p).value,
                                      np.array([v.value for v in sizes], dtype=np.longlong))
-        self._placement = {}
+        self._placements, self.groups = {}, 0
 
-    def _call(self, name, t, x, p, r, out0, out1, fz=None, group=None):
+    def _call(self, name, t, x, p, r, out0, out1):
         function, sizes = self._functions[name]
         status = fmi_loops.library().casadi_sweep(
             function, sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), len(t), doubles(t), doubles(x),
-            x.shape[1], doubles(p), doubles(r), r.shape[1], None if fz is None else doubles(fz),
-            0 if fz is None else fz.shape[1], None if group is None else ints(group), doubles(out0), out0.shape[1],
-            doubles(out1), out1.shape[1])
+            x.shape[1], doubles(p), doubles(r), r.shape[1], doubles(out0), out0.shape[1], doubles(out1), out1.shape[1])
         if status:
             raise FloatingPointError(f"the model's {name} failed (status {status})")
-
-    def _frozen(self, t, p, tau):
-        """Nodes t (rising) in groups of the same relations, split where the shared exponential
-        would leave exp(+-FOLD_HORIZON) (|t - te| * rate > 1, te the group's first node): the
-        frozen values and the relations of each group, and each node's group."""
-        count = np.searchsorted(np.sort(tau), t, side="right")  # events passed: the relations that hold
-        start = np.r_[True, count[1:] != count[:-1]]
-        for _ in range(2):
-            first = np.flatnonzero(start)
-            r = (t[first][:, None] >= tau[None, :]).astype(float)
-            fz, rate = np.empty((len(first), self.nfz)), np.empty((len(first), 1))
-            self._call("frozen", t[first], np.zeros((len(first), len(self.states))), p, r, fz, rate)
-            group = (np.cumsum(start) - 1).astype(np.intc)
-            chunk = np.floor((t - t[first][group]) * rate[group, 0])
-            if not chunk.any():
-                break
-            start = start | np.r_[False, chunk[1:] != chunk[:-1]]
-        return fz, r, group
 
     def events(self, p) -> tuple[np.ndarray, np.ndarray]:
         """tau(p) (nr) and dtau/dp_selected (nr, nsel)."""
@@ -114,30 +94,40 @@ class ModelDerivatives:
         panel's stages in reverse order (as costate_sweep integrates them, from the panel's end):
         (df/dx)' (panels, stages, nx, nx), and the nonzeros of df/dp in the selected `columns`
         (panels, stages, nnz) with their rows and their places in `columns` (the sparse fu of
-        costate_sweep)."""
+        costate_sweep). The frozen work is computed once per group of nodes with the same
+        relations (fmi_loops.model_jacobians); self.groups: how many there were."""
         count, nx = len(t), len(self.states)
-        (rows0, cols0), (rows1, cols1) = self.patterns
-        fz, r, group = self._frozen(t, p, tau)
+        keep, rows, places = self._placement(columns)
+        N, fu, groups = np.empty((count, nx, nx)), np.empty((count, len(keep))), np.zeros(1, dtype=np.intc)
+        (frozen, frozen_sizes), (derivatives, sizes) = self._functions["frozen"], self._functions["derivatives"]
+        (rows0, cols0), (rows1, _) = self.patterns
+        status = fmi_loops.library().model_jacobians(
+            frozen, frozen_sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), derivatives,
+            sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), count, stages, doubles(t), doubles(x), nx,
+            doubles(p), doubles(tau), self.nr, self.nfz, len(rows0), ints(rows0), ints(cols0), len(rows1), len(keep),
+            ints(keep), doubles(N), doubles(fu), ints(groups))
+        if status:
+            raise FloatingPointError(f"the model's derivatives failed (status {status})")
+        self.groups = int(groups[0])
         panels = count // stages
-        flip = (np.arange(panels)[:, None] * stages + np.arange(stages)[::-1]).ravel()  # node order of the sweep
-        nz0, nz1 = np.empty((count, len(rows0))), np.empty((count, len(rows1)))
-        self._call("derivatives", t[flip], np.ascontiguousarray(x[flip], dtype=float), p, r, nz0, nz1, fz,
-                   np.ascontiguousarray(group[flip]))
+        return N.reshape(panels, stages, nx, nx), fu.reshape(panels, stages, -1), rows, places
+
+    def _placement(self, columns):
+        """The nonzeros of df/dp in the selected columns (by column, rows rising): their indices
+        among df/dp's nonzeros, their rows and their places in `columns`."""
         columns = np.asarray(columns, dtype=np.int64)
         key = columns.tobytes()
-        if key not in self._placement:  # the nonzeros of df/dp in those columns (by column, rows rising)
+        if key not in self._placements:
             if len(np.unique(columns)) < len(columns):
                 raise ValueError(f"a selected column appears twice: {columns.tolist()}")
+            rows1, cols1 = self.patterns[1]
             position = np.full(self.nsel, -1)
             position[columns] = np.arange(len(columns))
             keep = np.flatnonzero(position[cols1] >= 0)
             keep = keep[np.lexsort((rows1[keep], position[cols1[keep]]))]
-            self._placement[key] = (keep, rows1[keep].astype(np.intc), position[cols1[keep]].astype(np.intc))
-        keep, rows, places = self._placement[key]
-        N = np.zeros((count, nx, nx))
-        N[:, cols0, rows0] = nz0
-        fu = np.ascontiguousarray(nz1[:, keep])  # (indexing the columns gives them in Fortran order)
-        return N.reshape(panels, stages, nx, nx), fu.reshape(panels, stages, -1), rows, places
+            self._placements[key] = (keep.astype(np.intc), rows1[keep].astype(np.intc),
+                                     position[cols1[keep]].astype(np.intc))
+        return self._placements[key]
 
 
 def _build(model: str, selected: tuple[str, ...], folder: Path):
@@ -203,6 +193,7 @@ class PulseAdjoint:
     def reset(self):
         """Forget the panels seen so far: a run from here does not depend on the runs before it."""
         self.longest = self.T / 8  # longest panel, shortened to PANEL_STIFFNESS / rho as rho is seen
+        self._graded_for = (None, None)
 
     def gradients(self, parameters: dict, columns: np.ndarray) -> tuple[float, np.ndarray]:
         """J and dJ/dp for the selected parameters of index `columns`, of the train set by
@@ -210,8 +201,8 @@ class PulseAdjoint:
         model = self.model
         p = np.array([float(parameters.get(name, model.defaults[name])) for name in model.parameters])
         tau, dtau = model.events(p)
-        inside = [j for j in range(model.nr) if self.resolution < tau[j] < self.T - self.resolution]
-        edges = self._edges([tau[j] for j in inside])
+        inside = np.flatnonzero((tau > self.resolution) & (tau < self.T - self.resolution))
+        edges = self._edges(tau[inside])
         for _ in range(4):
             self.cs.initialize(parameters)
             value, gradient, rho = self._evaluate(p, tau, dtau[:, columns], inside, edges, columns)
@@ -225,7 +216,7 @@ class PulseAdjoint:
         model = self.model
         p = np.array([float(parameters.get(name, model.defaults[name])) for name in model.parameters])
         tau = model.events(p)[0]
-        panel_edges, _ = self._panel_edges(self._edges([t for t in tau if self.resolution < t < self.T - self.resolution]))
+        panel_edges, _ = self._panel_edges(self._edges(tau[(tau > self.resolution) & (tau < self.T - self.resolution)]))
         self.cs.initialize(parameters)
         node_t, node_x, h, end_x = self._sweep(panel_edges)
         return float(self.weights @ end_x[-1]) + self._running(panel_edges, node_t, node_x, h)[0]
@@ -273,10 +264,7 @@ class PulseAdjoint:
         segment [a, b] the panel widths h_k grow from longest * FIRST_PANEL by GROWTH up to
         longest; with c_k their sums before k, panel k ends at a + c_k + h_k while c_k + 1.5 h_k
         < b - a, and the last one on b."""
-        widths = [self.longest * FIRST_PANEL]
-        while widths[-1] < self.longest:
-            widths.append(min(widths[-1] * GROWTH, self.longest))
-        widths = np.concatenate([widths, np.full(int(np.diff(edges).max() / self.longest) + 2, self.longest)])
+        widths = np.concatenate([self._graded(), np.full(int(np.diff(edges).max() / self.longest) + 2, self.longest)])
         sums = np.concatenate([[0.0], np.cumsum(widths)])  # c_k
         a, b = edges[:-1], edges[1:]
         inner = np.searchsorted(sums[:-1] + 1.5 * widths, b - a)  # panels before the last, per segment
@@ -285,7 +273,16 @@ class PulseAdjoint:
         k = np.arange(len(segment)) - np.repeat(ends - inner, inner + 1) + 1  # 1 .. inner + 1 in each segment
         out = a[segment] + sums[np.minimum(k, len(sums) - 1)]
         out[ends] = b
-        return np.concatenate([[0.0], out]), ends.tolist()
+        return np.concatenate([[0.0], out]), ends
+
+    def _graded(self) -> np.ndarray:
+        """The panel widths after an event: from longest * FIRST_PANEL by GROWTH up to longest."""
+        if self._graded_for[0] != self.longest:
+            widths = [self.longest * FIRST_PANEL]
+            while widths[-1] < self.longest:
+                widths.append(min(widths[-1] * GROWTH, self.longest))
+            self._graded_for = (self.longest, np.array(widths))
+        return self._graded_for[1]
 
     def _evaluate(self, p, tau, dtau, inside, edges, columns):
         model, s = self.model, len(GAUSS_C)
@@ -309,9 +306,9 @@ class PulseAdjoint:
 
         # events: lam(tau_j) . (f before - f after) at the segment edge tau_j sits on (the running
         # reward does not jump there: it depends on t and x only)
-        if inside:
-            last = [ends[int(np.argmin(np.abs(edges[1:-1] - tau[j])))] for j in inside]  # its segment's last panel
-            at = panel_edges[np.array(last) + 1]
+        if len(inside):
+            last = ends[np.abs(edges[1:-1][None, :] - tau[inside][:, None]).argmin(axis=1)]  # its segment's last panel
+            at = panel_edges[last + 1]
             after = (tau[None, :] < at[:, None] + self.resolution).astype(float)  # merged events fired too
             before = after.copy()
             before[np.arange(len(inside)), inside] = 0.0
