@@ -91,3 +91,40 @@ def test_cancel_ends_the_start_processes_and_keeps_the_finished_starts(fmu_dir, 
     # what it kept is a finished start's train, simulated again to its J
     again = solve(problem, fmu_dir, strategy=(cancelled.pulses["times"], cancelled.pulses["amplitudes"]))
     assert again.objective == pytest.approx(cancelled.objective, rel=1e-12)
+
+
+def test_an_error_in_a_start_reaches_the_caller_and_leaves_no_process(fmu_dir, monkeypatch):
+    import multiprocessing
+
+    from fatigue_opt.solvers import pulses
+
+    real = pulses._one_start
+
+    def failing(shooting, problem, index, *args):
+        if index == 3:  # in this process or in the child, whichever took it
+            raise ValueError("start 4 went wrong")
+        return real(shooting, problem, index, *args)
+
+    monkeypatch.setattr(pulses, "_one_start", failing)
+    with pytest.raises(ValueError, match="start 4 went wrong"):
+        _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch)
+    assert multiprocessing.active_children() == []
+
+
+def test_a_start_process_that_dies_is_an_error_not_a_missing_start(fmu_dir, monkeypatch):
+    import multiprocessing
+    import os
+
+    from fatigue_opt.solvers import pulses
+
+    real, parent = pulses._one_start, os.getpid()
+
+    def dying(*args):
+        if os.getpid() != parent:
+            os._exit(3)  # as if the system had killed the child in its first start
+        return real(*args)
+
+    monkeypatch.setattr(pulses, "_one_start", dying)
+    with pytest.raises(RuntimeError, match=r"a start process ended without its start's result \(exit codes \[3\]\)"):
+        _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch)
+    assert multiprocessing.active_children() == []

@@ -510,23 +510,6 @@ def start_workers(starts: int) -> int:
     return max(1, min(starts, cores))
 
 
-_FORKED: dict = {}  # what a forked start process finds: the parent's shooting, problem and queue
-
-
-def _forked_start(index: int, times0, values0: dict):
-    shooting, problem, queue = _FORKED["shooting"], _FORKED["problem"], _FORKED["queue"]
-    history = []
-
-    def report(value):
-        history.append(value)
-        queue.put((index, value))  # the parent's monitor hears of every iteration
-        return True  # Cancel: the parent ends the processes
-
-    before = shooting.evaluations
-    outcome = _one_start(shooting, problem, index, times0, values0, report)
-    return outcome, history, shooting.evaluations - before
-
-
 def _parent_hears_ctrl_c():
     """A start process ignores SIGINT: Ctrl-C reaches the whole process group, and the parent's
     monitor (sigint_cancels) ends the processes; each would otherwise say "interrupted" too."""
@@ -550,37 +533,103 @@ def _return_free_memory():
 
 def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, history: list[float],
                          workers: int) -> list[tuple]:
-    """The starts in forked processes, each on its copy of the open FMU instance. The monitor
-    hears of each iteration as it comes, and Cancel ends the processes; the history is in start
-    order, as the starts one after the other would give it."""
+    """The starts on this process and workers - 1 forked children, each on its copy of the open
+    FMU instance and each taking the next start no process has taken. The monitor hears of each
+    iteration as it comes, and Cancel ends the children; the history is in start order, as the
+    starts one after the other would give it."""
     import multiprocessing
+    from multiprocessing.connection import wait
 
     context = multiprocessing.get_context("fork")
     shooting.adjoint  # made once here, not in each process
     _return_free_memory()
-    queue = context.SimpleQueue()
-    _FORKED.update(shooting=shooting, problem=problem, queue=queue)
-    iteration, done = 0, {}
+    taken = context.Value("i", 0, lock=True)  # the next start to take
+
+    def take():
+        with taken.get_lock():
+            index = taken.value
+            taken.value += 1
+        return index if index < len(starts) else None
+
+    def child(send):
+        _parent_hears_ctrl_c()
+        try:
+            while (index := take()) is not None:
+                own, before = [], shooting.evaluations
+
+                def report(value, index=index):
+                    own.append(value)
+                    send.send(("iteration", index, value))  # the parent's monitor hears of every iteration
+                    return True  # Cancel: the parent ends this process
+
+                outcome = _one_start(shooting, problem, index, starts[index], values0, report)
+                send.send(("done", index, outcome, own, shooting.evaluations - before))
+        except BaseException as exc:  # to be raised in the parent, as the start's own error
+            try:
+                send.send(("error", exc))
+            except Exception:
+                send.send(("error", RuntimeError(f"a start process failed: {exc!r}")))
+
+    iteration, done, pipes, children = 0, {}, [], []
+
+    def hear(receive):
+        """The messages a child has sent so far; False once it has closed its end."""
+        nonlocal iteration
+        while receive.poll():
+            try:
+                message = receive.recv()
+            except EOFError:
+                return False
+            if message[0] == "iteration":
+                iteration += 1
+                monitor.iteration(f"{problem.name} start {message[1] + 1}/{len(starts)}", iteration, message[2], "")
+            elif message[0] == "done":
+                done[message[1]] = message[2:]
+            else:
+                raise message[1]
+        return True
 
     def drain():
-        nonlocal iteration
-        while not queue.empty():
-            index, value = queue.get()
-            iteration += 1
-            monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
+        pipes[:] = [receive for receive in pipes if hear(receive)]
 
     try:
-        with context.Pool(workers, initializer=_parent_hears_ctrl_c) as pool:
-            jobs = [pool.apply_async(_forked_start, (index, times0, values0)) for index, times0 in enumerate(starts)]
-            while len(done) < len(jobs) and not monitor.cancelled:
-                jobs[min(set(range(len(jobs))) - set(done))].wait(0.02)
+        for _ in range(workers - 1):
+            receive, send = context.Pipe(duplex=False)
+            process = context.Process(target=child, args=(send,), daemon=True)
+            process.start()
+            send.close()
+            pipes.append(receive)
+            children.append(process)
+        while not monitor.cancelled and (index := take()) is not None:  # this process's share
+            own = []
+
+            def report(value, index=index):
+                nonlocal iteration
+                iteration += 1
+                own.append(value)
+                monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
                 drain()
-                done.update({index: job.get() for index, job in enumerate(jobs) if index not in done and job.ready()})
-            if monitor.cancelled:
-                pool.terminate()
+                return not monitor.cancelled
+
+            outcome = _one_start(shooting, problem, index, starts[index], values0, report)
+            if outcome[0] == "stopped":
+                break
+            done[index] = (outcome, own, 0)  # its evaluations are this shooting's already
+        while pipes and not monitor.cancelled:  # the children's last starts
+            wait(pipes, timeout=0.02)
+            drain()
+        for process in children:  # each has closed its pipe: it is ending
+            process.join()
+        if not monitor.cancelled and len(done) < len(starts):
+            raise RuntimeError(f"a start process ended without its start's result (exit codes "
+                               f"{[process.exitcode for process in children]})")
     finally:
-        _FORKED.clear()
-        queue.close()
+        for process in children:
+            if process.is_alive():
+                process.terminate()
+            process.join()
+        for receive in pipes:
+            receive.close()
     outcomes = []
     for index in sorted(done):
         outcome, own, evaluations = done[index]
