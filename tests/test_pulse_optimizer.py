@@ -128,3 +128,28 @@ def test_a_start_process_that_dies_is_an_error_not_a_missing_start(fmu_dir, monk
     with pytest.raises(RuntimeError, match=r"a start process ended without its start's result \(exit codes \[3\]\)"):
         _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch)
     assert multiprocessing.active_children() == []
+
+
+def test_cancel_ends_a_start_process_in_the_middle_of_its_start(fmu_dir, monkeypatch):
+    import multiprocessing
+    import os
+    import time
+
+    from fatigue_opt.progress import Monitor
+    from fatigue_opt.solvers import pulses
+
+    real, parent = pulses._one_start, os.getpid()
+
+    def slow_in_the_child(*args):
+        if os.getpid() != parent:
+            time.sleep(60)  # a start that would hold the cancel up for a minute if it were awaited
+        return real(*args)
+
+    monkeypatch.setattr(pulses, "_one_start", slow_in_the_child)
+    monitor = Monitor(on_iteration=lambda i, j: monitor.cancel())
+    started = time.monotonic()
+    cancelled = _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch, monitor)
+    assert time.monotonic() - started < 30
+    # kept: this process's start, stopped at its first iteration (the child's never came)
+    assert cancelled.status == "cancelled" and cancelled.solver["starts_finished"] == 1
+    assert multiprocessing.active_children() == []

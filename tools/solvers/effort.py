@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.optimize import minimize
-from threadpoolctl import threadpool_limits
 
 from fatigue_opt.fmu_driver import FmuFile
 from fatigue_opt.modelica import declaration
 from fatigue_opt.problems import SCHEMA_PARAMETERS, EffortProblem
 from fatigue_opt.progress import Monitor
+from fatigue_opt.solvers.blas import one_blas_thread
 from fatigue_opt.solvers.run import Outcome, Sample, run
 from fatigue_opt.solvers.shooting import PANEL_STIFFNESS, InputShooting
 from fatigue_opt.solution import Solution, effort_metrics, trapezoid_metrics
@@ -170,7 +170,7 @@ def _maximize(shooting: InputShooting, problem: EffortProblem, monitor: Monitor,
 
     bounds = [(None if problem.lower is None else lower, None if problem.upper is None else upper)] * n
     # L-BFGS-B's algebra is a few vectors of N: BLAS threads cost it 3x the CPU (J1: 0.31 -> 0.10 s)
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         result = minimize(negative, u0, jac=True, method="L-BFGS-B", bounds=bounds, callback=callback,
                           options={"maxiter": problem.solver.max_iterations, "maxfun": 20 * problem.solver.max_iterations,
                                    "ftol": 1e-15, "gtol": 1e-9, "maxcor": 30})

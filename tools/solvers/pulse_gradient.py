@@ -327,11 +327,11 @@ class PulseAdjoint:
         panel: before the second pulse C_N is a block of its own."""
         limit = PANEL_STIFFNESS * (1 + 1e-9) / self.longest
         panels, stages, nx, _ = N.shape
-        bound = np.empty(panels)
-        if fmi_loops.library().scaled_bounds(panels, stages * nx * nx, nx * nx, nx, doubles(N), len(x), doubles(x),
-                                             limit, doubles(bound)):
+        middle, bound = stages // 2, np.empty(panels)
+        if fmi_loops.library().scaled_bounds(panels, stages * nx * nx, middle * nx * nx, nx, doubles(N), len(x),
+                                             doubles(x), limit, doubles(bound)):
             raise MemoryError("the stiffness bounds of the pulse costate")
-        doubtful = N[:, 1][~(bound <= limit)]  # a NaN bound (0 * inf in the scaling) is doubtful too
+        doubtful = N[:, middle][~(bound <= limit)]  # a NaN bound (0 * inf in the scaling) is doubtful too
         return float(np.abs(np.linalg.eigvals(doubtful)).max()) if len(doubtful) else 0.0
 
 

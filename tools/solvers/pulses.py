@@ -30,6 +30,7 @@ from fatigue_opt.solution import Solution
 from fatigue_opt.solvers import fmi_loops
 from fatigue_opt.solvers.fmi_loops import doubles
 from fatigue_opt.solvers.pulse_gradient import TrainGradient
+from fatigue_opt.solvers.blas import one_blas_thread
 from fatigue_opt.solvers.run import Outcome, Sample, run
 
 TIME_STEP = 1e-6  # s, finite-difference step of a pulse time
@@ -355,12 +356,8 @@ class PulseSteps:
 
     def optimize(self, shooting: PulseShooting, problem: PulseProblem, monitor: Monitor,
                  history: list[float]) -> Outcome:
-        from threadpoolctl import threadpool_limits
-
-        # the adjoint's algebra is many small matrices: BLAS threads only spin on the other core
-        # (32 pulses: 34 s of CPU in 18 s of wall time), and they would compete with the starts'
-        # processes, which inherit the limit
-        with threadpool_limits(limits=1, user_api="blas"):
+        # the adjoint's algebra is many small matrices (blas.py); the starts' processes inherit the limit
+        with one_blas_thread():
             times, values, value, status, message, info = _multistart(shooting, problem, monitor, history)
         return Outcome((times, values), value, status, message, info)
 
@@ -521,8 +518,8 @@ def _parent_hears_ctrl_c():
 def _return_free_memory():
     """Give the heap's free pages back to the system before forking (glibc's malloc_trim; absent
     elsewhere): a fork copies the page tables of all that is mapped. After IPOPT at N = 3000 in
-    the same process (576 MB resident), making a pool of 2, mapping 6 calls and closing it took
-    44 ms instead of 14 ms, 35 ms with the free pages given back (368 MB)."""
+    the same process (576 MB resident), making a pool of 2 processes, mapping 6 calls and closing
+    it took 44 ms instead of 14 ms, 35 ms with the free pages given back (368 MB)."""
     import ctypes
 
     try:
@@ -618,11 +615,12 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
         while pipes and not monitor.cancelled:  # the children's last starts
             wait(pipes, timeout=0.02)
             drain()
-        for process in children:  # each has closed its pipe: it is ending
-            process.join()
-        if not monitor.cancelled and len(done) < len(starts):
-            raise RuntimeError(f"a start process ended without its start's result (exit codes "
-                               f"{[process.exitcode for process in children]})")
+        if not monitor.cancelled:  # (cancelled: the children end below, their starts unfinished)
+            for process in children:  # each has closed its pipe: it is ending
+                process.join()
+            if len(done) < len(starts):
+                raise RuntimeError(f"a start process ended without its start's result (exit codes "
+                                   f"{[process.exitcode for process in children]})")
     finally:
         for process in children:
             if process.is_alive():
