@@ -7,6 +7,7 @@ import pytest
 import reference_models as ref
 from fatigue_opt import paths
 from fatigue_opt.api import solve
+from fatigue_opt.fmu_driver import FmuError
 from fatigue_opt.problems import load_problem
 from fatigue_opt.studies.published import BAKIR_BEST
 
@@ -93,20 +94,35 @@ def test_cancel_ends_the_start_processes_and_keeps_the_finished_starts(fmu_dir, 
     assert again.objective == pytest.approx(cancelled.objective, rel=1e-12)
 
 
-def test_an_error_in_a_start_reaches_the_caller_and_leaves_no_process(fmu_dir, monkeypatch):
+class _TwoArguments(Exception):
+    """An exception that pickles but does not unpickle (its __init__ takes two arguments)."""
+
+    def __init__(self, first, second):
+        super().__init__(f"{first} {second}")
+
+
+@pytest.mark.parametrize("error, raised, text", [
+    (lambda: ValueError("start went wrong"), ValueError, "start went wrong"),
+    # what this process's own start would take for its own failure: it must not
+    (lambda: FmuError("the child's FMU refused"), FmuError, "the child's FMU refused"),
+    (lambda: _TwoArguments("a", "b"), RuntimeError, r"a start process failed: _TwoArguments\('a b'\)"),
+])
+def test_an_error_in_a_start_process_reaches_the_caller_as_it_is_and_leaves_no_process(fmu_dir, monkeypatch, error,
+                                                                                        raised, text):
     import multiprocessing
+    import os
 
     from fatigue_opt.solvers import pulses
 
-    real = pulses._one_start
+    real, parent = pulses._one_start, os.getpid()
 
-    def failing(shooting, problem, index, *args):
-        if index == 3:  # in this process or in the child, whichever took it
-            raise ValueError("start 4 went wrong")
-        return real(shooting, problem, index, *args)
+    def failing(*args):
+        if os.getpid() != parent:  # the child's first start, while this process is in its own
+            raise error()
+        return real(*args)
 
     monkeypatch.setattr(pulses, "_one_start", failing)
-    with pytest.raises(ValueError, match="start 4 went wrong"):
+    with pytest.raises(raised, match=text):
         _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch)
     assert multiprocessing.active_children() == []
 

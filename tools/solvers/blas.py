@@ -14,6 +14,7 @@ def _controller():
 
 
 def one_blas_thread():
-    """A context in which the BLAS libraries loaded so far (numpy's and scipy's, loaded with
-    them) run on one thread."""
+    """A context in which BLAS runs on one thread: the BLAS libraries loaded at this process's
+    first call (numpy's and scipy's: the solvers import scipy.optimize before they call it); one
+    loaded later would keep its threads."""
     return _controller().limit(limits=1, user_api="blas")

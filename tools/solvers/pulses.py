@@ -402,10 +402,7 @@ def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor
                 monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
                 return not monitor.cancelled
 
-            outcome = _one_start(shooting, problem, index, times0, values0, report)
-            if outcome[0] == "stopped":
-                break
-            outcomes.append(outcome)
+            outcomes.append(_one_start(shooting, problem, index, times0, values0, report))
     runs = [o[1] for o in outcomes if o[0] == "run"]
     failures = [o[1] for o in outcomes if o[0] == "failure"]
     failed = {"failed_starts": failures} if failures else {}
@@ -434,8 +431,10 @@ def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor
 
 
 def _one_start(shooting: PulseShooting, problem: PulseProblem, index: int, times0, values0: dict, report) -> tuple:
-    """SLSQP from the train `times0`: ("run", (J, times, values, result, index)), ("failure",
-    message) or ("stopped",) when report(J), called at each iteration, returns False."""
+    """SLSQP from the train `times0`: ("run", (J, times, values, result, index)) or ("failure",
+    message). report(J) is called at each iteration; when it returns False (Cancel), SLSQP ends
+    there (scipy ends minimize on the callback's StopIteration, status 99) and the start's last
+    train is kept as a run, with the others."""
     n, T = problem.count, problem.t_final
     opt_t, free = free_controls(problem)
     ranges = {name: problem.quantity_bounds(shooting.pulse.quantities[name]) for name in free}
@@ -489,8 +488,6 @@ def _one_start(shooting: PulseShooting, problem: PulseProblem, index: int, times
             return ("failure", f"start {index + 1}: SLSQP ended on an infeasible train (a gap {shortfall:.3g} s "
                                f"below min_interval): {result.message}")
         return ("run", (shooting.objective(times, None, values), times, values, result, index))
-    except StopIteration:
-        return ("stopped",)
     except FmuError as exc:
         return ("failure", f"start {index + 1}: {exc}")
 
@@ -518,14 +515,22 @@ def _parent_hears_ctrl_c():
 def _return_free_memory():
     """Give the heap's free pages back to the system before forking (glibc's malloc_trim; absent
     elsewhere): a fork copies the page tables of all that is mapped. After IPOPT at N = 3000 in
-    the same process (576 MB resident), making a pool of 2 processes, mapping 6 calls and closing
-    it took 44 ms instead of 14 ms, 35 ms with the free pages given back (368 MB)."""
+    the same process (576 MB resident), the pool of 2 processes the multi-start used before took
+    44 ms instead of 14 ms to fork, use and close, 35 ms with the free pages given back (368 MB)."""
     import ctypes
 
     try:
         ctypes.CDLL(None).malloc_trim(0)
     except (OSError, AttributeError):
         pass
+
+
+class _ChildFailed(Exception):
+    """What a start process raised, on its way to the caller (no except clause of a start takes it)."""
+
+    def __init__(self, error: BaseException, where: str):
+        super().__init__(error, where)
+        self.error, self.where = error, where
 
 
 def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, history: list[float],
@@ -562,10 +567,14 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
                 outcome = _one_start(shooting, problem, index, starts[index], values0, report)
                 send.send(("done", index, outcome, own, shooting.evaluations - before))
         except BaseException as exc:  # to be raised in the parent, as the start's own error
+            import pickle
+            import traceback
+
             try:
-                send.send(("error", exc))
+                pickle.loads(pickle.dumps(exc))  # it reaches the parent as itself, or as its text
             except Exception:
-                send.send(("error", RuntimeError(f"a start process failed: {exc!r}")))
+                exc = RuntimeError(f"a start process failed: {exc!r}")
+            send.send(("error", exc, traceback.format_exc()))
 
     iteration, done, pipes, children = 0, {}, [], []
 
@@ -582,8 +591,8 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
                 monitor.iteration(f"{problem.name} start {message[1] + 1}/{len(starts)}", iteration, message[2], "")
             elif message[0] == "done":
                 done[message[1]] = message[2:]
-            else:
-                raise message[1]
+            else:  # past this process's own start, which would take an FmuError for its own failure
+                raise _ChildFailed(*message[1:])
         return True
 
     def drain():
@@ -609,8 +618,6 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
                 return not monitor.cancelled
 
             outcome = _one_start(shooting, problem, index, starts[index], values0, report)
-            if outcome[0] == "stopped":
-                break
             done[index] = (outcome, own, 0)  # its evaluations are this shooting's already
         while pipes and not monitor.cancelled:  # the children's last starts
             wait(pipes, timeout=0.02)
@@ -621,6 +628,8 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
             if len(done) < len(starts):
                 raise RuntimeError(f"a start process ended without its start's result (exit codes "
                                    f"{[process.exitcode for process in children]})")
+    except _ChildFailed as failed:
+        raise failed.error from RuntimeError(f"in the start process:\n{failed.where}")
     finally:
         for process in children:
             if process.is_alive():
