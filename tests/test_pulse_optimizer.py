@@ -1,6 +1,8 @@
 """The pulse-train optimizer on the problems of Bakir et al."""
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 
@@ -94,18 +96,21 @@ def test_cancel_ends_the_start_processes_and_keeps_the_finished_starts(fmu_dir, 
     assert again.objective == pytest.approx(cancelled.objective, rel=1e-12)
 
 
-class _TwoArguments(Exception):
-    """An exception that pickles but does not unpickle (its __init__ takes two arguments)."""
+class _HoldsALock(Exception):
+    """An exception that cannot travel between processes: a lock does not pickle. (One whose
+    __init__ does not match its args can, where tblib's pickling is installed, as distributed
+    installs it for the exception classes defined by then.)"""
 
-    def __init__(self, first, second):
-        super().__init__(f"{first} {second}")
+    def __init__(self, text):
+        super().__init__(text)
+        self.lock = threading.Lock()
 
 
 @pytest.mark.parametrize("error, raised, text", [
     (lambda: ValueError("start went wrong"), ValueError, "start went wrong"),
     # what this process's own start would take for its own failure: it must not
     (lambda: FmuError("the child's FMU refused"), FmuError, "the child's FMU refused"),
-    (lambda: _TwoArguments("a", "b"), RuntimeError, r"a start process failed: _TwoArguments\('a b'\)"),
+    (lambda: _HoldsALock("held"), RuntimeError, r"a start process failed: _HoldsALock\('held'\)"),
 ])
 def test_an_error_in_a_start_process_reaches_the_caller_as_it_is_and_leaves_no_process(fmu_dir, monkeypatch, error,
                                                                                         raised, text):
