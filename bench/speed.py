@@ -157,7 +157,7 @@ def print_tables(fmu_dir, small: bool):
     print("|---|---|---|---|---|---|---|")
     effort_cases = [(300, 30.0)] + ([] if small else [(1000, 30.0), (3000, 30.0), (300, 300.0)])
     # the pulse rows first: the pulse multi-start forks this process, and IPOPT at N = 3000 leaves
-    # it 576 MB resident: a pool of 2 then takes 44 ms instead of 14 ms to fork, use and close
+    # it 576 MB resident, which makes a fork slower (solvers/pulses.py, _return_free_memory)
     for rows in (lambda: pulse_rows(fmu_dir, [8] if small else [8, 16, 32]), lambda: effort_rows(fmu_dir, effort_cases),
                  lambda: command_rows(fmu_dir)):
         for case, j, t, peer, peer_j, t_peer in rows():

@@ -265,25 +265,49 @@ int scaled_bounds(int P, int stride, int first, int n, const double *M, int poin
 typedef long long casadi_int;
 typedef int (*CasadiFunction)(const double **, double **, casadi_int *, double *, int);
 
+/* The work of CasADi-generated functions: their argument and result pointers and work arrays. */
+typedef struct {
+    const double **arg;
+    double **res;
+    casadi_int *iw;
+    double *w;
+} CasadiWork;
+
+static void work_close(CasadiWork *work) {
+    free((void *)work->arg); free(work->res); free(work->iw); free(work->w);
+}
+
+/* Work enough for two functions of work sizes sz_a and sz_b (arg, res, iw, w), given at least
+ * `inputs` inputs and two outputs. Returns 0, or -1 (nothing left allocated) if memory runs out. */
+static int work_open(CasadiWork *work, const casadi_int *sz_a, const casadi_int *sz_b, casadi_int inputs) {
+    casadi_int n[4];
+    int k;
+    for (k = 0; k < 4; k++) n[k] = sz_a[k] > sz_b[k] ? sz_a[k] : sz_b[k];
+    work->arg = malloc(sizeof(double *) * (size_t)(n[0] > inputs ? n[0] : inputs));
+    work->res = malloc(sizeof(double *) * (size_t)(n[1] > 2 ? n[1] : 2));
+    work->iw = malloc(sizeof(casadi_int) * (size_t)(n[2] + 1));
+    work->w = malloc(sizeof(double) * (size_t)(n[3] + 1));
+    if (work->arg && work->res && work->iw && work->w) return 0;
+    work_close(work);
+    return -1;
+}
+
 int casadi_sweep(void *function, const casadi_int *sz, int points, const double *t, const double *x, int nx,
                  const double *p, const double *r, int nr, double *out0, int n0, double *out1, int n1) {
     CasadiFunction f = (CasadiFunction)function;
-    const double **arg = malloc(sizeof(double *) * (size_t)(sz[0] > 4 ? sz[0] : 4));
-    double **res = malloc(sizeof(double *) * (size_t)(sz[1] > 2 ? sz[1] : 2));
-    casadi_int *iw = malloc(sizeof(casadi_int) * (size_t)(sz[2] + 1));
-    double *w = malloc(sizeof(double) * (size_t)(sz[3] + 1));
+    CasadiWork work;
     int i, status = 0;
-    if (!arg || !res || !iw || !w) status = -1;
+    if (work_open(&work, sz, sz, 4)) return -1;
     for (i = 0; i < points && !status; i++) {
-        arg[0] = t + i;
-        arg[1] = x + (size_t)i * nx;
-        arg[2] = p;
-        arg[3] = r + (size_t)i * nr;
-        res[0] = out0 + (size_t)i * n0;
-        res[1] = out1 + (size_t)i * n1;
-        status = f(arg, res, iw, w, 0);
+        work.arg[0] = t + i;
+        work.arg[1] = x + (size_t)i * nx;
+        work.arg[2] = p;
+        work.arg[3] = r + (size_t)i * nr;
+        work.res[0] = out0 + (size_t)i * n0;
+        work.res[1] = out1 + (size_t)i * n1;
+        status = f(work.arg, work.res, work.iw, work.w, 0);
     }
-    free(arg); free(res); free(iw); free(w);
+    work_close(&work);
     return status;
 }
 
@@ -301,21 +325,18 @@ int model_jacobians(void *frozen_, const casadi_int *frozen_sz, void *derivative
                     const double *tau, int nr, int nfz, int nnz0, const int *rows0, const int *cols0, int nnz1,
                     int nkeep, const int *keep, double *N, double *fu, int *groups) {
     CasadiFunction frozen = (CasadiFunction)frozen_, derivatives = (CasadiFunction)derivatives_;
-    casadi_int n_arg = frozen_sz[0] > derivatives_sz[0] ? frozen_sz[0] : derivatives_sz[0];
-    casadi_int n_res = frozen_sz[1] > derivatives_sz[1] ? frozen_sz[1] : derivatives_sz[1];
-    casadi_int n_iw = frozen_sz[2] > derivatives_sz[2] ? frozen_sz[2] : derivatives_sz[2];
-    casadi_int n_w = frozen_sz[3] > derivatives_sz[3] ? frozen_sz[3] : derivatives_sz[3];
-    const double **arg = malloc(sizeof(double *) * (size_t)(n_arg > 5 ? n_arg : 5));
-    double **res = malloc(sizeof(double *) * (size_t)(n_res > 2 ? n_res : 2));
-    casadi_int *iw = malloc(sizeof(casadi_int) * (size_t)(n_iw + 1));
-    double *w = malloc(sizeof(double) * (size_t)(n_w + 1));
+    CasadiWork work;
+    const double **arg;
+    double **res;
     double *scratch = malloc(sizeof(double) * (size_t)(2 * nr + nfz + nx + nnz0 + nnz1 + 2));
     double *r, *r_group, *fz, *zeros, *nz0, *nz1, rate = 0.0, te = 0.0;
     int i, j, k, status = 0, count = 0;
-    if (!arg || !res || !iw || !w || !scratch) {
-        free(arg); free(res); free(iw); free(w); free(scratch);
+    if (!scratch || work_open(&work, frozen_sz, derivatives_sz, 5)) {
+        free(scratch);
         return -1;
     }
+    arg = work.arg;
+    res = work.res;
     r = scratch; r_group = r + nr; fz = r_group + nr; zeros = fz + nfz; nz0 = zeros + nx; nz1 = nz0 + nnz0;
     for (j = 0; j < nx; j++) zeros[j] = 0.0;
     for (j = 0; j < nr; j++) r_group[j] = 0.0;
@@ -331,17 +352,18 @@ int model_jacobians(void *frozen_, const casadi_int *frozen_sz, void *derivative
             te = t[i];
             arg[0] = &te; arg[1] = zeros; arg[2] = p; arg[3] = r_group;
             res[0] = fz; res[1] = &rate;
-            status = frozen(arg, res, iw, w, 0);
+            status = frozen(arg, res, work.iw, work.w, 0);
             count++;
             if (status) break;
         }
         arg[0] = t + i; arg[1] = x + (size_t)i * nx; arg[2] = p; arg[3] = r_group; arg[4] = fz;
         res[0] = nz0; res[1] = nz1;
-        status = derivatives(arg, res, iw, w, 0);
+        status = derivatives(arg, res, work.iw, work.w, 0);
         for (k = 0; k < nnz0; k++) N[(size_t)out * nx * nx + (size_t)cols0[k] * nx + rows0[k]] = nz0[k];
         for (k = 0; k < nkeep; k++) fu[(size_t)out * nkeep + k] = nz1[keep[k]];
     }
     groups[0] = count;
-    free(arg); free(res); free(iw); free(w); free(scratch);
+    work_close(&work);
+    free(scratch);
     return status;
 }

@@ -199,9 +199,9 @@ class PulseAdjoint:
         """J and dJ/dp for the selected parameters of index `columns`, of the train set by
         `parameters` (the FMU's parameter assignment, as PulseShooting passes to initialize)."""
         model = self.model
-        p = np.array([float(parameters.get(name, model.defaults[name])) for name in model.parameters])
+        p = self._parameter_values(parameters)
         tau, dtau = model.events(p)
-        inside = np.flatnonzero((tau > self.resolution) & (tau < self.T - self.resolution))
+        inside = np.flatnonzero(self._inside(tau))
         edges = self._edges(tau[inside])
         for _ in range(4):
             self.cs.initialize(parameters)
@@ -213,13 +213,20 @@ class PulseAdjoint:
 
     def value(self, parameters: dict) -> float:
         """J alone (the same panels and quadrature as gradients(), no costate)."""
-        model = self.model
-        p = np.array([float(parameters.get(name, model.defaults[name])) for name in model.parameters])
-        tau = model.events(p)[0]
-        panel_edges, _ = self._panel_edges(self._edges(tau[(tau > self.resolution) & (tau < self.T - self.resolution)]))
+        tau = self.model.events(self._parameter_values(parameters))[0]
+        panel_edges, _ = self._panel_edges(self._edges(tau[self._inside(tau)]))
         self.cs.initialize(parameters)
         node_t, node_x, h, end_x = self._sweep(panel_edges)
         return float(self.weights @ end_x[-1]) + self._running(panel_edges, node_t, node_x, h)[0]
+
+    def _parameter_values(self, parameters: dict) -> np.ndarray:
+        """The model's parameter vector p of the FMU's parameter assignment (defaults elsewhere)."""
+        model = self.model
+        return np.array([float(parameters.get(name, model.defaults[name])) for name in model.parameters])
+
+    def _inside(self, tau: np.ndarray) -> np.ndarray:
+        """Which events fall inside (0, T), beyond the resolution from either end."""
+        return (tau > self.resolution) & (tau < self.T - self.resolution)
 
     def _edges(self, events) -> np.ndarray:
         """Segment edges: 0, the events inside (0, T) and the tracking breakpoints, closer ones

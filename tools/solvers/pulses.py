@@ -28,9 +28,9 @@ from fatigue_opt.problems import GAP_TOLERANCE, PulseProblem
 from fatigue_opt.progress import Monitor
 from fatigue_opt.solution import Solution
 from fatigue_opt.solvers import fmi_loops
+from fatigue_opt.solvers.blas import one_blas_thread
 from fatigue_opt.solvers.fmi_loops import doubles
 from fatigue_opt.solvers.pulse_gradient import TrainGradient
-from fatigue_opt.solvers.blas import one_blas_thread
 from fatigue_opt.solvers.run import Outcome, Sample, run
 
 TIME_STEP = 1e-6  # s, finite-difference step of a pulse time
@@ -578,17 +578,20 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
 
     iteration, done, pipes, children = 0, {}, [], []
 
+    def tell(index, value):  # the monitor hears of every iteration, of any process, as it comes
+        nonlocal iteration
+        iteration += 1
+        monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
+
     def hear(receive):
         """The messages a child has sent so far; False once it has closed its end."""
-        nonlocal iteration
         while receive.poll():
             try:
                 message = receive.recv()
             except EOFError:
                 return False
             if message[0] == "iteration":
-                iteration += 1
-                monitor.iteration(f"{problem.name} start {message[1] + 1}/{len(starts)}", iteration, message[2], "")
+                tell(*message[1:])
             elif message[0] == "done":
                 done[message[1]] = message[2:]
             else:  # past this process's own start, which would take an FmuError for its own failure
@@ -610,10 +613,8 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
             own = []
 
             def report(value, index=index):
-                nonlocal iteration
-                iteration += 1
                 own.append(value)
-                monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
+                tell(index, value)
                 drain()
                 return not monitor.cancelled
 
