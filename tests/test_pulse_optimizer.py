@@ -96,6 +96,22 @@ def test_cancel_ends_the_start_processes_and_keeps_the_finished_starts(fmu_dir, 
     assert again.objective == pytest.approx(cancelled.objective, rel=1e-12)
 
 
+def _in_the_child(monkeypatch, action):
+    """Each start a forked child takes first runs `action()`, while this process is in its own."""
+    import os
+
+    from fatigue_opt.solvers import pulses
+
+    real, parent = pulses._one_start, os.getpid()
+
+    def start(*args):
+        if os.getpid() != parent:
+            action()
+        return real(*args)
+
+    monkeypatch.setattr(pulses, "_one_start", start)
+
+
 class _HoldsALock(Exception):
     """An exception that cannot travel between processes: a lock does not pickle. (One whose
     __init__ does not match its args can, where tblib's pickling is installed, as distributed
@@ -115,18 +131,11 @@ class _HoldsALock(Exception):
 def test_an_error_in_a_start_process_reaches_the_caller_as_it_is_and_leaves_no_process(fmu_dir, monkeypatch, error,
                                                                                         raised, text):
     import multiprocessing
-    import os
 
-    from fatigue_opt.solvers import pulses
+    def fail():
+        raise error()
 
-    real, parent = pulses._one_start, os.getpid()
-
-    def failing(*args):
-        if os.getpid() != parent:  # the child's first start, while this process is in its own
-            raise error()
-        return real(*args)
-
-    monkeypatch.setattr(pulses, "_one_start", failing)
+    _in_the_child(monkeypatch, fail)
     with pytest.raises(raised, match=text):
         _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch)
     assert multiprocessing.active_children() == []
@@ -136,16 +145,7 @@ def test_a_start_process_that_dies_is_an_error_not_a_missing_start(fmu_dir, monk
     import multiprocessing
     import os
 
-    from fatigue_opt.solvers import pulses
-
-    real, parent = pulses._one_start, os.getpid()
-
-    def dying(*args):
-        if os.getpid() != parent:
-            os._exit(3)  # as if the system had killed the child in its first start
-        return real(*args)
-
-    monkeypatch.setattr(pulses, "_one_start", dying)
+    _in_the_child(monkeypatch, lambda: os._exit(3))  # as if the system had killed the child in its first start
     with pytest.raises(RuntimeError, match=r"a start process ended without its start's result \(exit codes \[3\]\)"):
         _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch)
     assert multiprocessing.active_children() == []
@@ -153,20 +153,11 @@ def test_a_start_process_that_dies_is_an_error_not_a_missing_start(fmu_dir, monk
 
 def test_cancel_ends_a_start_process_in_the_middle_of_its_start(fmu_dir, monkeypatch):
     import multiprocessing
-    import os
     import time
 
     from fatigue_opt.progress import Monitor
-    from fatigue_opt.solvers import pulses
 
-    real, parent = pulses._one_start, os.getpid()
-
-    def slow_in_the_child(*args):
-        if os.getpid() != parent:
-            time.sleep(60)  # a start that would hold the cancel up for a minute if it were awaited
-        return real(*args)
-
-    monkeypatch.setattr(pulses, "_one_start", slow_in_the_child)
+    _in_the_child(monkeypatch, lambda: time.sleep(60))  # it would hold the cancel up a minute if it were awaited
     monitor = Monitor(on_iteration=lambda i, j: monitor.cancel())
     started = time.monotonic()
     cancelled = _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch, monitor)
