@@ -19,21 +19,21 @@ APT_PACKAGES := gcc libc6-dev $(QT_PACKAGES) $(XCB_PACKAGES) $(WAYLAND_PACKAGES)
 # For looking at what the project produces (make look-tools): PDF pages as PNG.
 LOOK_PACKAGES := poppler-utils
 
-.PHONY: demo test bench mutants fmus docs system-deps look-tools clean
+.PHONY: demo test bench mutants fmus docs system-deps look-tools clean bytecode
 
 # system-deps first also where the venv exists already: a package added here gets installed
-demo: system-deps $(STAMP)
+demo: system-deps $(STAMP) bytecode
 	$(BIN)/fatigue-opt demo --out out/demo
 
 # the GUI tests run offscreen here; tests/test_gui_xserver.py runs them again on an Xvfb (xcb)
-test: system-deps $(STAMP)
+test: system-deps $(STAMP) bytecode
 	QT_QPA_PLATFORM=offscreen $(BIN)/python -m pytest -q
 
 # the API page (fatigue_opt.api, from its docstrings) into build/docs; -W error: a warning fails it
 docs: $(STAMP)
 	$(BIN)/python -W error -m pdoc --output-directory build/docs fatigue_opt.api
 
-bench: $(STAMP)
+bench: $(STAMP) bytecode
 	$(BIN)/python -m bench
 
 fmus: $(STAMP)
@@ -57,6 +57,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test,docs]'
 	touch $@
+
+# The package's compiled bytecode, as pip writes it for a package it installs (an editable install
+# leaves that to Python at the first import, which does not write it where PYTHONDONTWRITEBYTECODE
+# is set, as on CI machines: each command then compiled fatigue_opt anew, about 0.25 s).
+# compileall skips what is up to date; Python ignores a file's bytecode once its source changes.
+bytecode: $(STAMP)
+	$(BIN)/python -m compileall -q tools gui fmu_build
 
 clean:
 	rm -rf build out

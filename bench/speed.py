@@ -5,6 +5,8 @@ kernels alone (FMI calls and costate in fmi_loops.c, timed without the Python ar
 next to the product's time per evaluation. Ratio = product time / peer time (< 1: faster)."""
 from __future__ import annotations
 
+import compileall
+import importlib.util
 import os
 import statistics
 import subprocess
@@ -71,7 +73,11 @@ def pulse_rows(fmu_dir, counts):
 
 
 def command_rows(fmu_dir):
-    """`fatigue-opt solve` start to exit (certificate included) vs the peer's solve."""
+    """`fatigue-opt solve` start to exit (certificate included) vs the peer's solve, on the
+    package's bytecode as an installed package has it (the Makefile's bytecode target)."""
+    for package in ("fatigue_opt", "fatigue_opt.gui", "fatigue_opt.build"):
+        for folder in importlib.util.find_spec(package).submodule_search_locations:
+            compileall.compile_dir(folder, quiet=1)
     exe = Path(sys.executable).with_name("fatigue-opt")
     rows = []
     for name, peer_name, peer in (("j1", "CasADi+IPOPT collocation", lambda: collocation_ipopt(THESIS_WEIGHTS["J1"])),
