@@ -59,14 +59,15 @@ class Samples:
             states = self.ig.along(x, a, span, grid, *segment_args(k))
             self.x[rows[later]] = states[np.searchsorted(grid, offsets[later] / span)]
             x = states[np.searchsorted(grid, h / span)]
-        self.sides = []
-        for s, k in zip(times, segment):
-            right = segment_args(k + 1) if k < last and s == edges[k + 1] else segment_args(k)
-            left = segment_args(k) if s > edges[k] else (left_args if k == 0 else segment_args(k - 1))
-            self.sides.append((left, right))
+        # each sample's arguments on its left and right, as indices into self.args: segment k's at
+        # k, those before the first segment last
+        self.args = [segment_args(k) for k in range(last + 1)] + [left_args]
+        at_end = (segment < last) & (times == edges[segment + 1])
+        self.right = np.where(at_end, segment + 1, segment)
+        self.left = np.where(times > edges[segment], segment, np.where(segment == 0, last + 1, segment - 1))
         self.times = times
         self.final = x
-        self._algebraics: list[np.ndarray] | None = None
+        self._algebraic: dict[str, np.ndarray] = {}
 
     def column(self, name: str) -> np.ndarray:
         """Samples of `name`: shape (samples, 2), the left and right values."""
@@ -75,24 +76,30 @@ class Samples:
             value = self.x[:, sm.states.index(name)]
             return np.stack([value, value], axis=1)
         if name in sm.inputs:
-            i = sm.inputs.index(name)
-            return np.array([[np.atleast_1d(u)[i] for u, _, _ in sides] for sides in self.sides], float)
+            u = self._argument(0)[:, sm.inputs.index(name)]
+            return np.stack([u[self.left], u[self.right]], axis=1)
         if name in sm.algebraics:
-            i = sm.algebraics.index(name)
-            return np.stack([side[:, i] for side in self.algebraics()], axis=1)
+            return self.algebraic_columns([name])[name]
         raise CertificateError(f"the trajectory column {name!r} is not a variable of {sm.name}")
 
-    def algebraics(self) -> list[np.ndarray]:
-        """The algebraic variables at every sample, left and right: one mapped call per side."""
-        if self._algebraics is None:
-            n = len(self.times)
-            f = self.ig.algebraics.map(n)
-            self._algebraics = []
-            for side in (0, 1):
-                u, p, r = (np.array([np.atleast_1d(np.asarray(sides[side][j], float)) for sides in self.sides]).T
-                           .reshape(-1, n) for j in range(3))
-                self._algebraics.append(np.array(f(self.times[None, :], self.x.T, u, p, r)).T.reshape(n, -1))
-        return self._algebraics
+    def algebraic_columns(self, names) -> dict[str, np.ndarray]:
+        """Samples of the algebraic variables `names`, each as column() gives it: those not yet
+        computed in one mapped call per side (only their rows are converted: a model has up to
+        124 algebraic variables, a trajectory stores a few)."""
+        missing = [name for name in dict.fromkeys(names) if name not in self._algebraic]
+        if missing:
+            rows = [self.sm.algebraics.index(name) for name in missing]
+            f = self.ig.algebraics.map(len(self.times))
+            u, p, r = (self._argument(j) for j in range(3))
+            left, right = (np.array(f(self.times[None, :], self.x.T, u[side].T, p[side].T, r[side].T)[rows, :])
+                           for side in (self.left, self.right))
+            for i, name in enumerate(missing):
+                self._algebraic[name] = np.stack([left[i], right[i]], axis=1)
+        return {name: self._algebraic[name] for name in names}
+
+    def _argument(self, j: int) -> np.ndarray:
+        """Argument j (0 the input, 1 the parameters, 2 the relations) of each of self.args, one row each."""
+        return np.array([np.atleast_1d(np.asarray(args[j], float)) for args in self.args]).reshape(len(self.args), -1)
 
 
 def _relative(stored, replayed) -> float:
@@ -101,6 +108,7 @@ def _relative(stored, replayed) -> float:
 
 def compare_trajectory(samples: Samples, trajectory: dict, tolerance: float) -> dict:
     worst = (0.0, "", 0)
+    samples.algebraic_columns([name for name in trajectory if name in samples.sm.algebraics])  # in one pass
     for name, column in trajectory.items():
         if name == "time":
             continue
