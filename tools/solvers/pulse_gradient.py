@@ -64,22 +64,36 @@ class ModelDerivatives:
         for name in ("derivatives", "frozen", "rhs", "events"):
             sizes = [ctypes.c_longlong() for _ in range(4)]
             getattr(self._library, f"{name}_work")(*[ctypes.byref(v) for v in sizes])
+            sizes = np.array([v.value for v in sizes], dtype=np.longlong)
             self._functions[name] = (ctypes.cast(getattr(self._library, name), ctypes.c_void_p).value,
-                                     np.array([v.value for v in sizes], dtype=np.longlong))
+                                     sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)))  # holds sizes
         self._placements, self.groups = {}, 0
+        self._index = {name: i for i, name in enumerate(self.parameters)}
+        self._defaults = np.array([float(self.defaults[name]) for name in self.parameters])
+        self._origin = (np.zeros(1), np.zeros((1, len(self.states))), np.zeros((1, self.nr)))  # events' t, x, r
 
     def _call(self, name, t, x, p, r, out0, out1):
         function, sizes = self._functions[name]
         status = fmi_loops.library().casadi_sweep(
-            function, sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), len(t), doubles(t), doubles(x),
-            x.shape[1], doubles(p), doubles(r), r.shape[1], doubles(out0), out0.shape[1], doubles(out1), out1.shape[1])
+            function, sizes, len(t), doubles(t), doubles(x), x.shape[1], doubles(p), doubles(r), r.shape[1],
+            doubles(out0), out0.shape[1], doubles(out1), out1.shape[1])
         if status:
             raise FloatingPointError(f"the model's {name} failed (status {status})")
+
+    def parameter_values(self, assignment: dict) -> np.ndarray:
+        """The parameter vector p of an assignment of some parameters by name (defaults elsewhere;
+        names that are no parameter of the model are left out)."""
+        p, index = self._defaults.copy(), self._index
+        for name, value in assignment.items():
+            if name in index:
+                p[index[name]] = value
+        return p
 
     def events(self, p) -> tuple[np.ndarray, np.ndarray]:
         """tau(p) (nr) and dtau/dp_selected (nr, nsel)."""
         tau, dtau = np.empty((1, self.nr)), np.empty((1, self.nr * self.nsel))
-        self._call("events", np.zeros(1), np.zeros((1, len(self.states))), p, np.zeros((1, self.nr)), tau, dtau)
+        t, x, r = self._origin
+        self._call("events", t, x, p, r, tau, dtau)
         return tau[0], dtau.reshape(self.nsel, self.nr).T  # CasADi's dense nonzeros are column-major
 
     def rhs(self, t, x, p, r) -> np.ndarray:
@@ -102,8 +116,7 @@ class ModelDerivatives:
         (frozen, frozen_sizes), (derivatives, sizes) = self._functions["frozen"], self._functions["derivatives"]
         (rows0, cols0), (rows1, _) = self.patterns
         status = fmi_loops.library().model_jacobians(
-            frozen, frozen_sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), derivatives,
-            sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), count, stages, doubles(t), doubles(x), nx,
+            frozen, frozen_sizes, derivatives, sizes, count, stages, doubles(t), doubles(x), nx,
             doubles(p), doubles(tau), self.nr, self.nfz, len(rows0), ints(rows0), ints(cols0), len(rows1), len(keep),
             ints(keep), doubles(N), doubles(fu), ints(groups))
         if status:
@@ -193,13 +206,13 @@ class PulseAdjoint:
     def reset(self):
         """Forget the panels seen so far: a run from here does not depend on the runs before it."""
         self.longest = self.T / 8  # longest panel, shortened to PANEL_STIFFNESS / rho as rho is seen
-        self._graded_for = (None, None)
+        self._widths_for = (None, None, None)
 
     def gradients(self, parameters: dict, columns: np.ndarray) -> tuple[float, np.ndarray]:
         """J and dJ/dp for the selected parameters of index `columns`, of the train set by
         `parameters` (the FMU's parameter assignment, as PulseShooting passes to initialize)."""
         model = self.model
-        p = self._parameter_values(parameters)
+        p = self.model.parameter_values(parameters)
         tau, dtau = model.events(p)
         inside = np.flatnonzero(self._inside(tau))
         edges = self._edges(tau[inside])
@@ -213,16 +226,11 @@ class PulseAdjoint:
 
     def value(self, parameters: dict) -> float:
         """J alone (the same panels and quadrature as gradients(), no costate)."""
-        tau = self.model.events(self._parameter_values(parameters))[0]
+        tau = self.model.events(self.model.parameter_values(parameters))[0]
         panel_edges, _ = self._panel_edges(self._edges(tau[self._inside(tau)]))
         self.cs.initialize(parameters)
         node_t, node_x, h, end_x = self._sweep(panel_edges)
         return float(self.weights @ end_x[-1]) + self._running(panel_edges, node_t, node_x, h)[0]
-
-    def _parameter_values(self, parameters: dict) -> np.ndarray:
-        """The model's parameter vector p of the FMU's parameter assignment (defaults elsewhere)."""
-        model = self.model
-        return np.array([float(parameters.get(name, model.defaults[name])) for name in model.parameters])
 
     def _inside(self, tau: np.ndarray) -> np.ndarray:
         """Which events fall inside (0, T), beyond the resolution from either end."""
@@ -271,10 +279,9 @@ class PulseAdjoint:
         segment [a, b] the panel widths h_k grow from longest * FIRST_PANEL by GROWTH up to
         longest; with c_k their sums before k, panel k ends at a + c_k + h_k while c_k + 1.5 h_k
         < b - a, and the last one on b."""
-        widths = np.concatenate([self._graded(), np.full(int(np.diff(edges).max() / self.longest) + 2, self.longest)])
-        sums = np.concatenate([[0.0], np.cumsum(widths)])  # c_k
+        thresholds, sums = self._widths(int(np.diff(edges).max() / self.longest) + 2)
         a, b = edges[:-1], edges[1:]
-        inner = np.searchsorted(sums[:-1] + 1.5 * widths, b - a)  # panels before the last, per segment
+        inner = np.searchsorted(thresholds, b - a)  # panels before the last, per segment
         ends = np.cumsum(inner + 1) - 1  # index of the panel that ends on b
         segment = np.repeat(np.arange(len(a)), inner + 1)
         k = np.arange(len(segment)) - np.repeat(ends - inner, inner + 1) + 1  # 1 .. inner + 1 in each segment
@@ -282,14 +289,21 @@ class PulseAdjoint:
         out[ends] = b
         return np.concatenate([[0.0], out]), ends
 
-    def _graded(self) -> np.ndarray:
-        """The panel widths after an event: from longest * FIRST_PANEL by GROWTH up to longest."""
-        if self._graded_for[0] != self.longest:
-            widths = [self.longest * FIRST_PANEL]
-            while widths[-1] < self.longest:
-                widths.append(min(widths[-1] * GROWTH, self.longest))
-            self._graded_for = (self.longest, np.array(widths))
-        return self._graded_for[1]
+    def _widths(self, uniform: int):
+        """c_k + 1.5 h_k and c_k of the panel widths h_k after an event: from longest * FIRST_PANEL
+        by GROWTH up to longest, then at least `uniform` more of longest. Kept while the longest
+        panel stays: more panels of longest at the end change no segment's panels, as long as
+        every segment ends before them."""
+        longest, kept = self._widths_for[0] or (None, 0)
+        if longest != self.longest or kept < uniform:
+            uniform = max(uniform, kept) if longest == self.longest else uniform
+            graded = [self.longest * FIRST_PANEL]
+            while graded[-1] < self.longest:
+                graded.append(min(graded[-1] * GROWTH, self.longest))
+            widths = np.concatenate([graded, np.full(uniform, self.longest)])
+            sums = np.concatenate([[0.0], np.cumsum(widths)])  # c_k
+            self._widths_for = ((self.longest, uniform), sums[:-1] + 1.5 * widths, sums)
+        return self._widths_for[1:]
 
     def _evaluate(self, p, tau, dtau, inside, edges, columns):
         model, s = self.model, len(GAUSS_C)
