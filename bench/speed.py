@@ -77,7 +77,8 @@ def command_rows(fmu_dir):
     package's bytecode as an installed package has it (the Makefile's bytecode target)."""
     for package in ("fatigue_opt", "fatigue_opt.gui", "fatigue_opt.build"):
         for folder in importlib.util.find_spec(package).submodule_search_locations:
-            compileall.compile_dir(folder, quiet=1)
+            if not compileall.compile_dir(folder, quiet=1):
+                raise SystemExit(f"bench: {folder} does not compile")
     exe = Path(sys.executable).with_name("fatigue-opt")
     rows = []
     for name, peer_name, peer in (("j1", "CasADi+IPOPT collocation", lambda: collocation_ipopt(THESIS_WEIGHTS["J1"])),

@@ -94,7 +94,9 @@ class Samples:
             left, right = (np.array(f(self.times[None, :], self.x.T, u[side].T, p[side].T, r[side].T)[rows, :])
                            for side in (self.left, self.right))
             for i, name in enumerate(missing):
-                self._algebraic[name] = np.stack([left[i], right[i]], axis=1)
+                column = np.stack([left[i], right[i]], axis=1)
+                column.flags.writeable = False  # kept: a caller that wrote into it would change later reads
+                self._algebraic[name] = column
         return {name: self._algebraic[name] for name in names}
 
     def _argument(self, j: int) -> np.ndarray:

@@ -86,7 +86,7 @@ class ModelDerivatives:
         p, index = self._defaults.copy(), self._index
         for name, value in assignment.items():
             if name in index:
-                p[index[name]] = value
+                p[index[name]] = float(value)  # None or a text raises, as a value must be a number
         return p
 
     def events(self, p) -> tuple[np.ndarray, np.ndarray]:
