@@ -51,6 +51,7 @@ BINDING = "tests/test_certificate_binding.py"
 METRICS = "tests/test_pinned_metrics.py"
 TRUST = "tests/test_check_trust.py"
 CONDITIONS = "tests/test_check_conditions.py"
+SIDES = "tests/test_replay_sides.py"
 
 MUTANTS = [
     # -- the tables print the published values in the recomputed columns ----------------------
@@ -194,6 +195,15 @@ MUTANTS = [
       'if name == "time":\n            continue', "if True:\n            continue", TRUST, "-k", "tampered_effort"),
     m("check: metrics not compared", "tools/certify/replay.py",
       'if "metrics" in data:', "if False:", TRUST, "-k", "tampered_effort"),
+    m("check: an algebraic variable's left side taken as its right", "tools/certify/replay.py",
+      "for side in (self.left, self.right))", "for side in (self.right, self.right))", SIDES),
+    m("check: an input's left side taken as its right", "tools/certify/replay.py",
+      "return np.stack([u[self.left], u[self.right]], axis=1)", "return np.stack([u[self.right], u[self.right]], axis=1)",
+      SIDES),
+    m("check: the sample at t = 0 given the first segment on its left", "tools/certify/replay.py",
+      "np.where(segment == 0, last + 1, segment - 1)", "np.where(segment == 0, 0, segment - 1)", SIDES),
+    m("check: a sample on an edge given the segment before it on its right", "tools/certify/replay.py",
+      "self.right = np.where(at_end, segment + 1, segment)", "self.right = np.where(at_end, segment, segment)", SIDES),
 ]
 
 
