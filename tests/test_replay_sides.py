@@ -31,14 +31,21 @@ def _expected(samples: Samples, function, name: str, args_of):
                      for i, t in enumerate(samples.times)])
 
 
-def test_a_sample_on_a_pulse_shows_the_relations_before_and_after_it():
+def _pulse_samples():
+    """The Bakir initial train's samples at its pulses and between them, and the train."""
     problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
     sm = symbolic_model(problem.model)
     train = Train(sm, problem, np.array(problem.start_times()), {"amplitudes": np.ones(problem.count)})
     edges = np.asarray(train.edges)
     before = train.relations(np.nextafter(0.0, -np.inf))
-    samples = Samples(sm, train.ig, train.x0, edges, lambda k: (train.u, train.p, train.relations(edges[k])),
-                      _times(edges), (train.u, train.p, before))
+    return Samples(sm, train.ig, train.x0, edges, lambda k: (train.u, train.p, train.relations(edges[k])),
+                   _times(edges), (train.u, train.p, before)), train
+
+
+def test_a_sample_on_a_pulse_shows_the_relations_before_and_after_it():
+    samples, train = _pulse_samples()
+    edges = np.asarray(train.edges)
+    before = train.relations(np.nextafter(0.0, -np.inf))
 
     def args_of(t, side):
         k = int(np.searchsorted(edges, t, side="right")) - 1  # the segment that starts at or before t
@@ -79,11 +86,7 @@ def test_a_sample_on_an_interval_edge_shows_the_input_before_and_after_it():
 
 
 def test_a_kept_column_cannot_be_written():
-    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
-    sm = symbolic_model(problem.model)
-    train = Train(sm, problem, np.array(problem.start_times()), {"amplitudes": np.ones(problem.count)})
-    samples = Samples(sm, train.ig, train.x0, train.edges, lambda k: (train.u, train.p, train.relations(train.edges[k])),
-                      _times(train.edges), (train.u, train.p, train.relations(np.nextafter(0.0, -np.inf))))
+    samples, _ = _pulse_samples()
     column = samples.column("Es")
     with pytest.raises(ValueError):
         column[0, 0] = 1.0

@@ -212,7 +212,7 @@ class PulseAdjoint:
         """J and dJ/dp for the selected parameters of index `columns`, of the train set by
         `parameters` (the FMU's parameter assignment, as PulseShooting passes to initialize)."""
         model = self.model
-        p = self.model.parameter_values(parameters)
+        p = model.parameter_values(parameters)
         tau, dtau = model.events(p)
         inside = np.flatnonzero(self._inside(tau))
         edges = self._edges(tau[inside])
