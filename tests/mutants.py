@@ -52,6 +52,7 @@ METRICS = "tests/test_pinned_metrics.py"
 TRUST = "tests/test_check_trust.py"
 CONDITIONS = "tests/test_check_conditions.py"
 SIDES = "tests/test_replay_sides.py"
+STARTS = "tests/test_pulse_optimizer.py"
 
 MUTANTS = [
     # -- the tables print the published values in the recomputed columns ----------------------
@@ -204,6 +205,12 @@ MUTANTS = [
       "np.where(segment == 0, last + 1, segment - 1)", "np.where(segment == 0, 0, segment - 1)", SIDES),
     m("check: a sample on an edge given the segment before it on its right", "tools/certify/replay.py",
       "self.right = np.where(at_end, segment + 1, segment)", "self.right = np.where(at_end, segment, segment)", SIDES),
+    # -- Cancel in a multi-start on several processes --------------------------------------------
+    m("starts: a child's messages read until its pipe is empty, Cancel unheard meanwhile", "tools/solvers/pulses.py",
+      "for _ in range(HEARD_AT_ONCE):\n            if monitor.cancelled or not receive.poll():",
+      "while True:\n            if not receive.poll():", STARTS, "-k", "sends_faster"),
+    m("starts: Cancel drops the finished starts of a child not yet heard of", "tools/solvers/pulses.py",
+      "                what_is_left(receive)", "                pass", STARTS, "-k", "keeps_a_start"),
 ]
 
 

@@ -96,6 +96,28 @@ def test_cancel_ends_the_start_processes_and_keeps_the_finished_starts(fmu_dir, 
     assert again.objective == pytest.approx(cancelled.objective, rel=1e-12)
 
 
+def test_cancel_is_heard_while_a_start_process_sends_faster_than_the_monitor_hears(fmu_dir, monkeypatch):
+    """A monitor that takes 5 ms an iteration (the desktop tool's, while its window draws)
+    against a child that sends one every 1-2 ms: reading the child's messages until its pipe
+    was empty kept this process there, Cancel unheard, until the child had run every start."""
+    import multiprocessing
+    import time
+
+    from fatigue_opt.progress import Monitor
+
+    def slow(i, j):
+        time.sleep(0.005)
+        if i >= 3:
+            monitor.cancel()
+
+    monitor = Monitor(on_iteration=slow)
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    cancelled = _solve_on(2, problem, fmu_dir, monkeypatch, monitor)
+    assert cancelled.status == "cancelled"
+    assert cancelled.solver["starts_finished"] < problem.solver.starts
+    assert multiprocessing.active_children() == []
+
+
 def _in_the_child(monkeypatch, action):
     """Each start a forked child takes first runs `action()`, while this process is in its own."""
     import os
@@ -110,6 +132,39 @@ def _in_the_child(monkeypatch, action):
         return real(*args)
 
     monkeypatch.setattr(pulses, "_one_start", start)
+
+
+def test_cancel_keeps_a_start_a_process_finished_before_this_one_heard_of_it(fmu_dir, monkeypatch, tmp_path):
+    """The child finishes one start and waits before its next; this process cancels at its own
+    first iteration, once the child's result is in the pipe, unread: it is kept with this
+    process's own start, and the child ends."""
+    import multiprocessing
+    import time
+
+    from fatigue_opt.progress import Monitor
+
+    sent, taken = tmp_path / "the child has sent its first start", []
+
+    def wait_before_the_second_start():
+        taken.append(1)  # (in the child's memory)
+        if len(taken) == 2:
+            sent.touch()
+            time.sleep(60)
+
+    def cancel_once_sent(i, j):
+        deadline = time.monotonic() + 30
+        while not sent.exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        monitor.cancel()
+
+    _in_the_child(monkeypatch, wait_before_the_second_start)
+    monitor = Monitor(on_iteration=cancel_once_sent)
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    cancelled = _solve_on(2, problem, fmu_dir, monkeypatch, monitor)
+    assert sent.exists()
+    assert cancelled.status == "cancelled" and cancelled.solver["starts_finished"] == 2
+    assert cancelled.objective == max(cancelled.solver["start_objectives"])
+    assert multiprocessing.active_children() == []
 
 
 class _HoldsALock(Exception):

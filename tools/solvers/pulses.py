@@ -39,6 +39,7 @@ AMPLITUDE_STEP = 1e-6  # finite-difference step of an amplitude (of a quantity, 
 # drift tolerance (1e-9), below which two communication points count as one.
 STEP_RESOLUTION = 1e-8
 REPAIR_LIMIT = 1e-6  # s per s of max(1, T): SLSQP's final train is moved onto the constraints by at most this
+HEARD_AT_ONCE = 32  # messages of a start process read at one of this process's iterations (a child sends ~1)
 
 
 def in_time_order(times, amplitudes):
@@ -583,23 +584,42 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
         iteration += 1
         monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
 
+    def take_in(message):
+        if message[0] == "iteration":
+            tell(*message[1:])
+        elif message[0] == "done":
+            done[message[1]] = message[2:]
+        else:  # past this process's own start, which would take an FmuError for its own failure
+            raise _ChildFailed(*message[1:])
+
     def hear(receive):
-        """The messages a child has sent so far; False once it has closed its end."""
-        while receive.poll():
+        """At most HEARD_AT_ONCE messages a child has sent, none once cancelled; False once
+        the child has closed its end. Bounded, so that this process goes back to its own start
+        and to Cancel: a child sends faster than a slow monitor hears (the desktop tool's, while
+        its window draws), and a drain until the pipe is empty could last all the child's starts."""
+        for _ in range(HEARD_AT_ONCE):
+            if monitor.cancelled or not receive.poll():
+                return True
             try:
                 message = receive.recv()
             except EOFError:
                 return False
-            if message[0] == "iteration":
-                tell(*message[1:])
-            elif message[0] == "done":
-                done[message[1]] = message[2:]
-            else:  # past this process's own start, which would take an FmuError for its own failure
-                raise _ChildFailed(*message[1:])
+            take_in(message)
         return True
 
     def drain():
         pipes[:] = [receive for receive in pipes if hear(receive)]
+
+    def what_is_left(receive):
+        """After the child has ended: the starts it finished and this process had not yet heard
+        of (a partly sent message, cut off by the end, is not one)."""
+        while receive.poll():
+            try:
+                message = receive.recv()
+            except (EOFError, OSError):
+                return
+            if message[0] != "iteration":  # (the monitor has heard its last iteration)
+                take_in(message)
 
     try:
         for _ in range(workers - 1):
@@ -623,7 +643,11 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
         while pipes and not monitor.cancelled:  # the children's last starts
             wait(pipes, timeout=0.02)
             drain()
-        if not monitor.cancelled:  # (cancelled: the children end below, their starts unfinished)
+        if monitor.cancelled:  # the children end here, with their unfinished starts; their finished ones are kept
+            _end(children)
+            for receive in pipes:
+                what_is_left(receive)
+        else:
             for process in children:  # each has closed its pipe: it is ending
                 process.join()
             if len(done) < len(starts):
@@ -632,10 +656,7 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
     except _ChildFailed as failed:
         raise failed.error from RuntimeError(f"in the start process:\n{failed.where}")
     finally:
-        for process in children:
-            if process.is_alive():
-                process.terminate()
-            process.join()
+        _end(children)
         for receive in pipes:
             receive.close()
     outcomes = []
@@ -645,6 +666,13 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
         history += own
         outcomes.append(outcome)
     return outcomes
+
+
+def _end(children):
+    for process in children:
+        if process.is_alive():
+            process.terminate()
+        process.join()
 
 
 def _train_of(unpacked):
