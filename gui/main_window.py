@@ -32,6 +32,9 @@ from fatigue_opt.gui.theme import LIGHT, text_color  # noqa: E402
 
 TITLE = "fatigue-opt — optimal strategies of muscle force under fatigue"
 OPENED_BY_SUFFIX = {".toml": "problem", ".json": "result"}
+# The convergence plot is drawn again at most this often while a solve runs (a draw takes about
+# 30 ms of this thread, with the GIL, and a multi-start reports hundreds of iterations a second)
+HISTORY_REDRAW_MS = 250
 
 
 class PlotCanvas(FigureCanvasQTAgg):
@@ -82,6 +85,7 @@ class MainWindow(QMainWindow):
         self.dialog: QMessageBox | QFileDialog | None = None  # the last dialog opened (scripts and tests)
         self.problem_path: Path | None = None  # where Save writes the problem
         self.solve_clock = QElapsedTimer()
+        self.history_drawn = QElapsedTimer()  # since the convergence plot was last drawn
         self.clock_timer = QTimer(self)
         self.clock_timer.setInterval(200)
         self.clock_timer.timeout.connect(self._show_solve_time)
@@ -478,8 +482,7 @@ class MainWindow(QMainWindow):
             self.show_error("The problem is not valid", str(exc))
             return
         self.history = []
-        draw_history(self.history_canvas.figure, self.history)
-        self.history_canvas.draw_idle()
+        self._draw_history()
         self.worker = SolveWorker(problem, self.fmu_dir)
         self.worker.progress.connect(self._on_progress)
         self.worker.message.connect(self.status.setText)
@@ -512,9 +515,13 @@ class MainWindow(QMainWindow):
         self.history.append(objective)
         self.iteration_label.setText(f"iteration {iteration}")
         self.status.setText(f"iteration {iteration}, objective J = {objective:.10g}")
-        if len(self.history) % 5 == 1:
-            draw_history(self.history_canvas.figure, self.history)
-            self.history_canvas.draw_idle()
+        if self.history_drawn.hasExpired(HISTORY_REDRAW_MS):
+            self._draw_history()
+
+    def _draw_history(self):
+        draw_history(self.history_canvas.figure, self.history)
+        self.history_canvas.draw_idle()
+        self.history_drawn.start()
 
     def _finish_run(self):
         if self.thread is not None:  # the worker has returned: its thread only has to leave its loop
