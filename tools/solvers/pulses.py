@@ -669,6 +669,7 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
 
 
 def _end(children):
+    """Each start process still running is terminated; each is waited for."""
     for process in children:
         if process.is_alive():
             process.terminate()
