@@ -211,6 +211,9 @@ MUTANTS = [
       "while True:\n            if not receive.poll():", STARTS, "-k", "sends_faster"),
     m("starts: Cancel drops the finished starts of a child not yet heard of", "tools/solvers/pulses.py",
       "                what_is_left(receive)", "                pass", STARTS, "-k", "keeps_a_start"),
+    m("starts: a child's failure heard after the Cancel raised, what the run kept lost", "tools/solvers/pulses.py",
+      'late_failures.append(f"a start process failed (heard after the Cancel): {message[1]!r}")',
+      "take_in(message)", STARTS, "-k", "heard_after"),
 ]
 
 

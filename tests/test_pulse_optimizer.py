@@ -167,6 +167,36 @@ def test_cancel_keeps_a_start_a_process_finished_before_this_one_heard_of_it(fmu
     assert multiprocessing.active_children() == []
 
 
+def test_a_start_process_s_failure_heard_after_a_cancel_is_on_record_not_raised(fmu_dir, monkeypatch):
+    """The child finishes one start, fails in its next and ends; this process cancels at its own
+    first iteration, before it has read any of that: the run ends cancelled with the two starts
+    it kept, the failure among its failed starts (raised, it would lose what the run kept)."""
+    import multiprocessing
+    import time
+
+    from fatigue_opt.progress import Monitor
+
+    taken = []
+
+    def fail_in_the_second_start():
+        taken.append(1)  # (in the child's memory)
+        if len(taken) == 2:
+            raise ValueError("the second start went wrong")
+
+    def cancel_once_the_child_has_ended(i, j):
+        deadline = time.monotonic() + 30
+        while multiprocessing.active_children() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        monitor.cancel()
+
+    _in_the_child(monkeypatch, fail_in_the_second_start)
+    monitor = Monitor(on_iteration=cancel_once_the_child_has_ended)
+    cancelled = _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch, monitor)
+    assert cancelled.status == "cancelled" and cancelled.solver["starts_finished"] == 2
+    (failure,) = cancelled.solver["failed_starts"]
+    assert "heard after the Cancel" in failure and "the second start went wrong" in failure
+
+
 class _HoldsALock(Exception):
     """An exception that cannot travel between processes: a lock does not pickle. (One whose
     __init__ does not match its args can, where tblib's pickling is installed, as distributed

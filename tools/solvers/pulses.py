@@ -577,7 +577,7 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
                 exc = RuntimeError(f"a start process failed: {exc!r}")
             send.send(("error", exc, traceback.format_exc()))
 
-    iteration, done, pipes, children = 0, {}, [], []
+    iteration, done, pipes, children, late_failures = 0, {}, [], [], []
 
     def tell(index, value):  # the monitor hears of every iteration, of any process, as it comes
         nonlocal iteration
@@ -612,14 +612,17 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
 
     def what_is_left(receive):
         """After the child has ended: the starts it finished and this process had not yet heard
-        of (a partly sent message, cut off by the end, is not one)."""
+        of (a partly sent message, cut off by the end, is not one), and its failure if it sent
+        one: on record with the starts, not raised, as the run ends cancelled with what it kept."""
         while receive.poll():
             try:
                 message = receive.recv()
             except (EOFError, OSError):
                 return
-            if message[0] != "iteration":  # (the monitor has heard its last iteration)
+            if message[0] == "done":
                 take_in(message)
+            elif message[0] == "error":
+                late_failures.append(f"a start process failed (heard after the Cancel): {message[1]!r}")
 
     try:
         for _ in range(workers - 1):
@@ -665,7 +668,7 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
         shooting.evaluations += evaluations
         history += own
         outcomes.append(outcome)
-    return outcomes
+    return outcomes + [("failure", text) for text in late_failures]
 
 
 def _end(children):
