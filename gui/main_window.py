@@ -32,8 +32,9 @@ from fatigue_opt.gui.theme import LIGHT, text_color  # noqa: E402
 
 TITLE = "fatigue-opt — optimal strategies of muscle force under fatigue"
 OPENED_BY_SUFFIX = {".toml": "problem", ".json": "result"}
-# The convergence plot is drawn again at most this often while a solve runs (a draw takes about
-# 30 ms of this thread, with the GIL, and a multi-start reports hundreds of iterations a second)
+# While a solve runs the convergence plot is drawn this long after an iteration it does not show
+# yet: at most that often (a draw takes about 30 ms of this thread, with the GIL, and a
+# multi-start reports hundreds of iterations a second), and never much later
 HISTORY_REDRAW_MS = 250
 
 
@@ -85,7 +86,10 @@ class MainWindow(QMainWindow):
         self.dialog: QMessageBox | QFileDialog | None = None  # the last dialog opened (scripts and tests)
         self.problem_path: Path | None = None  # where Save writes the problem
         self.solve_clock = QElapsedTimer()
-        self.history_drawn = QElapsedTimer()  # since the convergence plot was last drawn
+        self.history_timer = QTimer(self)  # the next draw of the convergence plot
+        self.history_timer.setSingleShot(True)
+        self.history_timer.setInterval(HISTORY_REDRAW_MS)
+        self.history_timer.timeout.connect(self._draw_history)
         self.clock_timer = QTimer(self)
         self.clock_timer.setInterval(200)
         self.clock_timer.timeout.connect(self._show_solve_time)
@@ -515,13 +519,12 @@ class MainWindow(QMainWindow):
         self.history.append(objective)
         self.iteration_label.setText(f"iteration {iteration}")
         self.status.setText(f"iteration {iteration}, objective J = {objective:.10g}")
-        if self.history_drawn.hasExpired(HISTORY_REDRAW_MS):
-            self._draw_history()
+        if not self.history_timer.isActive():
+            self.history_timer.start()
 
     def _draw_history(self):
         draw_history(self.history_canvas.figure, self.history)
         self.history_canvas.draw_idle()
-        self.history_drawn.start()
 
     def _finish_run(self):
         if self.thread is not None:  # the worker has returned: its thread only has to leave its loop
@@ -531,6 +534,7 @@ class MainWindow(QMainWindow):
         gc.enable()
         gc.collect()
         self.clock_timer.stop()
+        self.history_timer.stop()  # the result's history is drawn with the run, a failed run's below
         self._show_solve_time()
         self._update_run_actions()
         self.progress.setRange(0, 1)
@@ -546,6 +550,7 @@ class MainWindow(QMainWindow):
 
     def _on_failed(self, message: str):
         self._finish_run()
+        self._draw_history()  # the iterations the failed run reached
         self.progress.setFormat("failed")
         self.show_error("The solve failed", message)
         self.run_failed.emit(message)

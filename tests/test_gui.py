@@ -110,6 +110,29 @@ def test_cancel_stops_the_run_promptly_and_keeps_the_best_point(qtbot, window, t
     assert window.run_button.isEnabled() and not window.cancel_button.isEnabled()
 
 
+def test_the_convergence_plot_is_drawn_at_most_every_quarter_second_and_shows_the_last_iterations(qtbot, window,
+                                                                                                  monkeypatch):
+    """A multi-start reports hundreds of iterations a second, and a draw takes about 30 ms of the
+    window's thread: drawn at each 5th iteration, the window starved the solve."""
+    import time
+
+    from fatigue_opt.gui import main_window
+
+    draws = []
+    real = main_window.draw_history
+    monkeypatch.setattr(main_window, "draw_history", lambda fig, history: (draws.append(len(history)),
+                                                                            real(fig, history)))
+    started = time.monotonic()
+    for k in range(100):  # as the solve's signals come, for about half a second
+        window._on_progress(k + 1, float(k))
+        qtbot.wait(5)
+    elapsed = time.monotonic() - started
+    qtbot.waitUntil(lambda: draws and draws[-1] == 100, timeout=2000)  # the last ones too, soon after
+    assert len(draws) <= elapsed / (main_window.HISTORY_REDRAW_MS / 1000) + 2
+    line = window.history_canvas.figure.axes[0].lines[0]
+    assert list(line.get_ydata()) == [float(k) for k in range(100)]
+
+
 def test_the_window_stays_responsive_while_solving(qtbot, window):
     window.open_problem(paths.PROBLEMS / "j2.toml")
     ticks = []
