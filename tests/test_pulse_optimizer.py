@@ -134,6 +134,15 @@ def _in_the_child(monkeypatch, action):
     monkeypatch.setattr(pulses, "_one_start", start)
 
 
+def _wait_for(condition, seconds: float = 30.0):
+    """Until condition() holds, or for `seconds` (the test's assertions then say what failed)."""
+    import time
+
+    deadline = time.monotonic() + seconds
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
 def test_cancel_keeps_a_start_a_process_finished_before_this_one_heard_of_it(fmu_dir, monkeypatch, tmp_path):
     """The child finishes one start and waits before its next; this process cancels at its own
     first iteration, once the child's result is in the pipe, unread: it is kept with this
@@ -152,9 +161,7 @@ def test_cancel_keeps_a_start_a_process_finished_before_this_one_heard_of_it(fmu
             time.sleep(60)
 
     def cancel_once_sent(i, j):
-        deadline = time.monotonic() + 30
-        while not sent.exists() and time.monotonic() < deadline:
-            time.sleep(0.01)
+        _wait_for(sent.exists)
         monitor.cancel()
 
     _in_the_child(monkeypatch, wait_before_the_second_start)
@@ -172,7 +179,6 @@ def test_a_start_process_s_failure_heard_after_a_cancel_is_on_record_not_raised(
     first iteration, before it has read any of that: the run ends cancelled with the two starts
     it kept, the failure among its failed starts (raised, it would lose what the run kept)."""
     import multiprocessing
-    import time
 
     from fatigue_opt.progress import Monitor
 
@@ -184,9 +190,7 @@ def test_a_start_process_s_failure_heard_after_a_cancel_is_on_record_not_raised(
             raise ValueError("the second start went wrong")
 
     def cancel_once_the_child_has_ended(i, j):
-        deadline = time.monotonic() + 30
-        while multiprocessing.active_children() and time.monotonic() < deadline:
-            time.sleep(0.01)
+        _wait_for(lambda: not multiprocessing.active_children())
         monitor.cancel()
 
     _in_the_child(monkeypatch, fail_in_the_second_start)
