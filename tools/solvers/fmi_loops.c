@@ -367,3 +367,110 @@ int model_jacobians(void *frozen_, const casadi_int *frozen_sz, void *derivative
     free(scratch);
     return status;
 }
+
+/* J and dJ/dp of a pulse train in one call (pulse_gradient.PulseAdjoint._evaluate): the states
+ * at the s Gauss nodes of P panels (node_sweep on panel_edges, one panel per interval), the
+ * running reward L = -w (x_k - c0 - c1 t)^2 of a tracking term (segments: (P, 3) of w, c0, c1
+ * per panel, and k = tracked; NULL without one), df/dx and df/dp (model_jacobians), the costate
+ * and the gradient per panel (costate_sweep), summed in panel order, and at each of the n_inside
+ * events inside (0, T), tau[inside[j]] on the segment edge nearest to it among edges[1 ..
+ * n_edges - 2] (edge k ends panel ends[k - 1]), the jump lam' (f before - f after) dtau_j/dp:
+ * f from rhs with the relations of the events before at + resolution, without and with the
+ * event j's (merged events fire together). dtau: (n_inside, nsel). value[0]: J; N: df/dx
+ * transposed at the nodes (P, s, nx, nx, each panel's stages reversed) and bound: (P) the
+ * stiffness bounds of scaled_bounds at the middle nodes, for the caller's eigenvalues. With N
+ * NULL, J alone.
+ * Returns 0; -1 if memory runs out; -2 if an FMI call failed (fmi_status[0]: node_sweep's worst
+ * status, also on success); -3 if the model's derivatives failed; -4 if a collocation system is
+ * singular; -5 if the model's right-hand side failed. */
+int train_gradient(void *c, void *do_step, void *set_real, void *get_real, const unsigned *state_refs, int nx,
+                   int P, const double *panel_edges, int s, const double *gauss_a, const double *gauss_b,
+                   const double *gauss_c, const double *weights, int tracked, const double *segments,
+                   const double *p, const double *tau,
+                   void *frozen, const casadi_int *frozen_sz, void *derivatives, const casadi_int *derivatives_sz,
+                   void *rhs, const casadi_int *rhs_sz, int nr, int nfz,
+                   int nnz0, const int *rows0, const int *cols0, int nnz1, int nkeep, const int *keep,
+                   const int *fu_rows, const int *fu_cols, int nsel, int n_inside, const int *inside,
+                   const double *dtau, int n_edges, const double *edges, const int *ends, double resolution,
+                   double limit, double *N, double *bound, double *gradient, double *value, int *groups,
+                   int *fmi_status) {
+    size_t nodes = (size_t)P * s;
+    double *node_t = malloc(sizeof(double) * (nodes + nodes * nx + 2 * (size_t)P + (size_t)P * nx + nodes * nx
+                                              + nodes * (nkeep > 0 ? nkeep : 1) + (size_t)P * nsel
+                                              + (size_t)P * nx + nx + 2 * (size_t)nr + 2 * (size_t)nx));
+    int *ints = malloc(sizeof(int) * 2 * (size_t)(P > 0 ? P : 1));
+    double *node_x, *h, *end_x, *d, *fu, *per_panel, *boundary, *lam, *r, *f;
+    int i, j, k, a, q, status = 0;
+    if (!node_t || !ints) { free(node_t); free(ints); return -1; }
+    node_x = node_t + nodes; h = node_x + nodes * nx; end_x = h + P; d = end_x + (size_t)P * nx;
+    fu = d + nodes * nx; per_panel = fu + nodes * (nkeep > 0 ? nkeep : 1); boundary = per_panel + (size_t)P * nsel;
+    lam = boundary + (size_t)P * nx; r = lam + nx; f = r + 2 * (size_t)nr;
+    for (i = 0; i < P; i++) ints[i] = 1;
+
+    fmi_status[0] = node_sweep(c, do_step, set_real, get_real, 0, P, panel_edges, NULL, ints, s, gauss_c, state_refs,
+                               nx, node_t, node_x, NULL, ints + P, h, end_x);
+    if (fmi_status[0] > 1) { status = -2; goto done; }
+
+    /* J = w . x(T) + sum_p h_p sum_i b_i L_pi, and dL/dx at the nodes, each panel's stages reversed */
+    value[0] = 0.0;
+    for (a = 0; a < nx; a++) value[0] += weights[a] * end_x[(size_t)(P - 1) * nx + a];
+    memset(d, 0, sizeof(double) * nodes * nx);
+    if (segments) {
+        double running = 0.0;
+        for (i = 0; i < P; i++) {
+            const double *sg = segments + (size_t)3 * i;
+            double panel = 0.0;
+            for (j = 0; j < s; j++) {
+                size_t node = (size_t)i * s + j;
+                double error = node_x[node * nx + tracked] - sg[1] - sg[2] * node_t[node];
+                panel += -sg[0] * (error * error) * gauss_b[j];
+                d[((size_t)i * s + (s - 1 - j)) * nx + tracked] = -2.0 * sg[0] * error;
+            }
+            running += h[i] * panel;
+        }
+        value[0] += running;
+    }
+    if (!N) goto done;
+
+    if (model_jacobians(frozen, frozen_sz, derivatives, derivatives_sz, (int)nodes, s, node_t, node_x, nx, p, tau, nr,
+                        nfz, nnz0, rows0, cols0, nnz1, nkeep, keep, N, fu, groups)) { status = -3; goto done; }
+    memcpy(lam, weights, sizeof(double) * nx);
+    if (costate_sweep(P, s, nx, nsel, gauss_a, gauss_b, N, d, fu, nkeep, fu_rows, fu_cols, NULL, h, lam, per_panel,
+                      boundary)) { status = -4; goto done; }
+    for (k = 0; k < nsel; k++) gradient[k] = 0.0;
+    for (i = 0; i < P; i++)
+        for (k = 0; k < nsel; k++) gradient[k] += per_panel[(size_t)i * nsel + k];
+
+    if (n_inside) {
+        CasadiWork work;
+        double *terms = malloc(sizeof(double) * (size_t)(nsel > 0 ? nsel : 1)); /* summed over the events */
+        if (!terms || work_open(&work, rhs_sz, rhs_sz, 4)) { free(terms); status = -1; goto done; }
+        for (k = 0; k < nsel; k++) terms[k] = 0.0;
+        for (j = 0; j < n_inside && !status; j++) {
+            double event = tau[inside[j]], at, dot = 0.0;
+            int nearest = 1, last;
+            for (k = 2; k < n_edges - 1; k++)
+                if (fabs(edges[k] - event) < fabs(edges[nearest] - event)) nearest = k;
+            last = ends[nearest - 1];
+            at = panel_edges[last + 1];
+            for (q = 0; q < nr; q++) r[nr + q] = r[q] = tau[q] < at + resolution ? 1.0 : 0.0;
+            r[inside[j]] = 0.0;
+            for (k = 0; k < 2 && !status; k++) {
+                work.arg[0] = &at; work.arg[1] = end_x + (size_t)last * nx; work.arg[2] = p; work.arg[3] = r + (size_t)k * nr;
+                work.res[0] = f + (size_t)k * nx; work.res[1] = NULL;
+                status = ((CasadiFunction)rhs)(work.arg, work.res, work.iw, work.w, 0) ? -5 : 0;
+            }
+            for (a = 0; a < nx; a++) dot += boundary[(size_t)last * nx + a] * (f[a] - f[nx + a]);
+            for (k = 0; k < nsel; k++) terms[k] += dot * dtau[(size_t)j * nsel + k];
+        }
+        for (k = 0; k < nsel; k++) gradient[k] += terms[k];
+        work_close(&work);
+        free(terms);
+        if (status) goto done;
+    }
+    if (scaled_bounds(P, s * nx * nx, (s / 2) * nx * nx, nx, N, (int)nodes, node_x, limit, bound)) status = -1;
+done:
+    free(node_t);
+    free(ints);
+    return status;
+}

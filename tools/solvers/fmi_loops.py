@@ -36,6 +36,12 @@ _SIGNATURES = {
     "model_jacobians": [c_void_p, POINTER(c_longlong), c_void_p, POINTER(c_longlong), c_int, c_int, _D, _D, c_int, _D,
                         _D, c_int, c_int, c_int, _I, _I, c_int, c_int, _I, _D, _D, _I],
     "casadi_sweep": [c_void_p, POINTER(c_longlong), c_int, _D, _D, c_int, _D, _D, c_int, _D, c_int, _D, c_int],
+    "train_gradient": [c_void_p, c_void_p, c_void_p, c_void_p, _U, c_int,  # the instance
+                       c_int, _D, c_int, _D, _D, _D, _D, c_int, _D, _D, _D,  # panels, objective, p, tau
+                       c_void_p, POINTER(c_longlong), c_void_p, POINTER(c_longlong), c_void_p, POINTER(c_longlong),
+                       c_int, c_int, c_int, _I, _I, c_int, c_int, _I, _I, _I, c_int,  # the model
+                       c_int, _I, _D, c_int, _D, _I, c_double, c_double,  # events, stiffness
+                       _D, _D, _D, _D, _I, _I],  # out
 }
 
 

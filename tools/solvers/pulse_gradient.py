@@ -34,6 +34,7 @@ from fatigue_opt.solvers import fmi_loops
 from fatigue_opt.solvers.fmi_loops import doubles, ints
 from fatigue_opt.solvers.shooting import GAUSS_A, GAUSS_B, GAUSS_C, PANEL_STIFFNESS
 
+_GAUSS = (doubles(GAUSS_A), doubles(GAUSS_B), doubles(GAUSS_C))  # addresses made once: the arrays never change
 GROWTH = 1.3  # ratio of consecutive panels after an event
 FIRST_PANEL = 1 / 50  # the first panel after an event, relative to the longest
 
@@ -96,13 +97,6 @@ class ModelDerivatives:
         self._call("events", t, x, p, r, tau, dtau)
         return tau[0], dtau.reshape(self.nsel, self.nr).T  # CasADi's dense nonzeros are column-major
 
-    def rhs(self, t, x, p, r) -> np.ndarray:
-        """f (points, nx) at each point t (points), x (points, nx), r (points, nr)."""
-        f = np.empty((len(t), len(self.states)))
-        self._call("rhs", np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(x, dtype=float), p,
-                   np.ascontiguousarray(r, dtype=float), f, np.empty((len(t), 0)))
-        return f
-
     def transposed_reversed(self, t, x, p, tau, stages: int, columns: np.ndarray):
         """At nodes t (rising, none on an event tau) of panels of `stages` Gauss nodes each, each
         panel's stages in reverse order (as costate_sweep integrates them, from the panel's end):
@@ -124,6 +118,18 @@ class ModelDerivatives:
         self.groups = int(groups[0])
         panels = count // stages
         return N.reshape(panels, stages, nx, nx), fu.reshape(panels, stages, -1), rows, places
+
+    def train_arguments(self, columns) -> tuple:
+        """The model's arguments of fmi_loops.train_gradient for the selected `columns`: its
+        functions, the sparsity of its derivatives and the nonzeros of df/dp in those columns."""
+        keep, rows, places = self._placement(columns)
+        key = ("train", keep.tobytes(), places.tobytes())
+        if key not in self._placements:
+            (rows0, cols0), (rows1, _) = self.patterns
+            self._placements[key] = (*self._functions["frozen"], *self._functions["derivatives"],
+                                     *self._functions["rhs"], self.nr, self.nfz, len(rows0), ints(rows0), ints(cols0),
+                                     len(rows1), len(keep), ints(keep), ints(rows), ints(places), len(columns))
+        return self._placements[key]
 
     def _placement(self, columns):
         """The nonzeros of df/dp in the selected columns (by column, rows rising): their indices
@@ -199,8 +205,11 @@ class PulseAdjoint:
         self.model = model_derivatives(model, tuple(selected), source_key(model))
         if self.model.states != list(states):
             raise ValueError(f"the FMU's states {states} are not those of the Modelica model {self.model.states}")
-        self.weights = np.asarray(weights, float)
+        self.weights = np.ascontiguousarray(weights, dtype=float)
         self.state_refs = cs.refs(states)
+        f = cs.address
+        self._instance = (cs.c, f["fmi2DoStep"], f["fmi2SetReal"], f["fmi2GetReal"], self.state_refs, len(states))
+        self._constants = (len(GAUSS_C), *_GAUSS, doubles(self.weights), -1 if self.tracked is None else self.tracked)
         self.reset()
 
     def reset(self):
@@ -218,7 +227,7 @@ class PulseAdjoint:
         edges = self._edges(tau[inside])
         for _ in range(4):
             self.cs.initialize(parameters)
-            value, gradient, rho = self._evaluate(p, tau, dtau[:, columns], inside, edges, columns)
+            value, gradient, rho = self._run(p, tau, dtau[:, columns], inside, edges, columns)
             if self.longest * rho <= PANEL_STIFFNESS * (1 + 1e-9):
                 break
             self.longest = PANEL_STIFFNESS / rho
@@ -226,11 +235,10 @@ class PulseAdjoint:
 
     def value(self, parameters: dict) -> float:
         """J alone (the same panels and quadrature as gradients(), no costate)."""
-        tau = self.model.events(self.model.parameter_values(parameters))[0]
-        panel_edges, _ = self._panel_edges(self._edges(tau[self._inside(tau)]))
+        p = self.model.parameter_values(parameters)
+        tau = self.model.events(p)[0]
         self.cs.initialize(parameters)
-        node_t, node_x, h, end_x = self._sweep(panel_edges)
-        return float(self.weights @ end_x[-1]) + self._running(panel_edges, node_t, node_x, h)[0]
+        return self._run(p, tau, None, None, self._edges(tau[self._inside(tau)]), None)[0]
 
     def _inside(self, tau: np.ndarray) -> np.ndarray:
         """Which events fall inside (0, T), beyond the resolution from either end."""
@@ -245,34 +253,6 @@ class PulseAdjoint:
                 edges.append(float(t))
         edges.append(self.T)
         return np.array(edges)
-
-    def _sweep(self, panel_edges):
-        """The FMU's states at the Gauss nodes of each panel and at each panel's end."""
-        cs, s, nx = self.cs, len(GAUSS_C), len(self.state_refs)
-        P = len(panel_edges) - 1
-        node_t, node_x = np.empty(P * s), np.empty((P * s, nx))
-        panel_of, h, end_x = np.empty(P, dtype=np.intc), np.empty(P), np.empty((P, nx))
-        f = cs.address
-        status = fmi_loops.library().node_sweep(
-            cs.c, f["fmi2DoStep"], f["fmi2SetReal"], f["fmi2GetReal"], 0, P, doubles(panel_edges), None,
-            ints(np.ones(P, dtype=np.intc)), s, doubles(GAUSS_C), self.state_refs, nx, doubles(node_t), doubles(node_x),
-            None, ints(panel_of), doubles(h), doubles(end_x))
-        cs.check(status, "node_sweep")
-        return node_t, node_x, h, end_x
-
-    def _running(self, panel_edges, node_t, node_x, h):
-        """int L dt by the panels' Gauss quadrature and dL/dx at the nodes (P, s, nx), for the
-        running reward L = -w (x_k - target(t))^2 of the tracking term (0 and zeros without one)."""
-        P, s = len(h), len(GAUSS_C)
-        dL = np.zeros((P, s, node_x.shape[1]))
-        if self.tracking is None:
-            return 0.0, dL
-        segments = np.array([self.tracking.segment(a, b) for a, b in zip(panel_edges[:-1], panel_edges[1:])])
-        w, c0, c1 = (np.repeat(segments[:, k], s) for k in range(3))
-        error = node_x[:, self.tracked] - c0 - c1 * node_t
-        L = (-w * error ** 2).reshape(P, s)
-        dL[:, :, self.tracked] = (-2.0 * w * error).reshape(P, s)
-        return float(h @ (L @ GAUSS_B)), dL
 
     def _panel_edges(self, edges):
         """Panels graded from each event, and the index of each segment's last panel. In each
@@ -305,55 +285,51 @@ class PulseAdjoint:
             self._widths_for = ((self.longest, uniform), sums[:-1] + 1.5 * widths, sums)
         return self._widths_for[1:]
 
-    def _evaluate(self, p, tau, dtau, inside, edges, columns):
-        model, s = self.model, len(GAUSS_C)
-        nx = len(self.state_refs)
+    def _run(self, p, tau, dtau, inside, edges, columns):
+        """J, dJ/dp in `columns` and the largest spectral radius of df/dx on the panels where it
+        may exceed their limit (else a value within it), in one C call (fmi_loops.train_gradient):
+        the FMU's states at the panels' Gauss nodes, the running reward of a tracking term, df/dx
+        and df/dp, the costate, and at each event inside (0, T) the jump lam(tau_j)' (f before -
+        f after) dtau_j/dp at the segment edge it sits on (the running reward does not jump there:
+        it depends on t and x only). J alone where columns is None.
+
+        The spectral radii: only of the panels whose bound (fmi_loops.scaled_bounds: ||D^-1 df/dx
+        D||_inf, D the states' magnitudes on the train, or that of df/dx's diagonal blocks) does
+        not already keep them within PANEL_STIFFNESS / longest, at the panels' middle nodes. On
+        the Ding trains it is the spectral radius 1/tau_c itself at every panel: before the second
+        pulse C_N is a block of its own."""
+        model, (s, *_) = self.model, self._constants
         panel_edges, ends = self._panel_edges(edges)
         P = len(panel_edges) - 1
-        node_t, node_x, h, end_x = self._sweep(panel_edges)
-        running, dL = self._running(panel_edges, node_t, node_x, h)
-        value = float(self.weights @ end_x[-1]) + running
-
-        N, fu, fu_rows, fu_cols = model.transposed_reversed(node_t, node_x, p, tau, s, columns)
-        nsel = len(columns)
-        lam = self.weights.copy()
-        per_panel, boundary = np.empty((P, nsel)), np.empty((P, nx))
-        if fmi_loops.library().costate_sweep(
-                P, s, nx, nsel, doubles(GAUSS_A), doubles(GAUSS_B), doubles(N), doubles(np.ascontiguousarray(dL[:, ::-1])),
-                doubles(fu), fu.shape[-1], ints(fu_rows), ints(fu_cols), None, doubles(h), doubles(lam),
-                doubles(per_panel), doubles(boundary)):
-            raise FloatingPointError("a collocation system of the pulse costate is singular")
-        gradient = per_panel.sum(axis=0)
-
-        # events: lam(tau_j) . (f before - f after) at the segment edge tau_j sits on (the running
-        # reward does not jump there: it depends on t and x only)
-        if len(inside):
-            last = ends[np.abs(edges[1:-1][None, :] - tau[inside][:, None]).argmin(axis=1)]  # its segment's last panel
-            at = panel_edges[last + 1]
-            after = (tau[None, :] < at[:, None] + self.resolution).astype(float)  # merged events fired too
-            before = after.copy()
-            before[np.arange(len(inside)), inside] = 0.0
-            f = model.rhs(np.tile(at, 2), np.tile(end_x[last], (2, 1)), p, np.vstack([before, after]))
-            jumps = f[: len(inside)] - f[len(inside):]
-            gradient += np.einsum("j,jc->c", np.einsum("ja,ja->j", boundary[last], jumps), dtau[inside])
-        return value, gradient, self._stiffness(N, node_x)
-
-    def _stiffness(self, N, x) -> float:
-        """The largest spectral radius of df/dx where it may exceed the panels' limit
-        PANEL_STIFFNESS / longest, else a value within it, at the panels' middle nodes (N: df/dx
-        transposed at the nodes, (panels, stages, nx, nx)). A panel's eigenvalues are computed
-        only where a bound (fmi_loops.scaled_bounds: ||D^-1 df/dx D||_inf, D the states'
-        magnitudes on the train x, or that of df/dx's diagonal blocks) does not already keep them
-        within the limit. On the Ding trains it is the spectral radius 1/tau_c itself at every
-        panel: before the second pulse C_N is a block of its own."""
+        segments = None if self.tracking is None else np.array(
+            [self.tracking.segment(a, b) for a, b in zip(panel_edges[:-1], panel_edges[1:])], dtype=float)
+        nx, value, counts = len(self.state_refs), np.empty(1), np.zeros(2, dtype=np.intc)  # groups, FMI status
         limit = PANEL_STIFFNESS * (1 + 1e-9) / self.longest
-        panels, stages, nx, _ = N.shape
-        middle, bound = stages // 2, np.empty(panels)
-        if fmi_loops.library().scaled_bounds(panels, stages * nx * nx, middle * nx * nx, nx, doubles(N), len(x),
-                                             doubles(x), limit, doubles(bound)):
-            raise MemoryError("the stiffness bounds of the pulse costate")
-        doubtful = N[:, middle][~(bound <= limit)]  # a NaN bound (0 * inf in the scaling) is doubtful too
-        return float(np.abs(np.linalg.eigvals(doubtful)).max()) if len(doubtful) else 0.0
+        if columns is None:
+            N = bound = gradient = jumps = None
+            columns, inside = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.intc)
+        else:
+            N, bound, gradient = np.empty((P, s, nx, nx)), np.empty(P), np.empty(len(columns))
+            jumps = np.ascontiguousarray(dtau[inside])
+            inside = inside.astype(np.intc)
+        status = fmi_loops.library().train_gradient(
+            *self._instance, P, doubles(panel_edges), *self._constants,
+            None if segments is None else doubles(segments), doubles(p), doubles(tau), *model.train_arguments(columns),
+            len(inside), ints(inside), None if jumps is None else doubles(jumps), len(edges), doubles(edges),
+            ints(ends.astype(np.intc)), self.resolution, limit, None if N is None else doubles(N),
+            None if bound is None else doubles(bound), None if gradient is None else doubles(gradient),
+            doubles(value), ints(counts[:1]), ints(counts[1:]))
+        if status == -2:
+            self.cs.check(int(counts[1]), "node_sweep")
+        if status:
+            raise {-1: MemoryError("the pulse costate"), -3: FloatingPointError("the model's derivatives failed"),
+                   -4: FloatingPointError("a collocation system of the pulse costate is singular"),
+                   -5: FloatingPointError("the model's right-hand side failed")}[status]
+        if N is None:
+            return float(value[0]), None, 0.0
+        model.groups = int(counts[0])
+        doubtful = N[:, s // 2][~(bound <= limit)]  # a NaN bound (0 * inf in the scaling) is doubtful too
+        return float(value[0]), gradient, float(np.abs(np.linalg.eigvals(doubtful)).max()) if len(doubtful) else 0.0
 
 
 def train_adjoint(shooting) -> PulseAdjoint:
