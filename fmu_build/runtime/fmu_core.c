@@ -554,7 +554,11 @@ static const VariableInfo *lookup(Instance *inst, unsigned vr, const char *funct
     return v;
 }
 
+/* A value the model computes from the states (derivatives and algebraic variables): it is
+ * evaluated only when one is read, so that a master reading the states alone (the optimizer's
+ * sweeps, at every collocation node) does not pay for every algebraic variable. */
 static double read_value(Instance *inst, const VariableInfo *v) {
+    if ((v->kind == VK_DERIVATIVE || v->kind == VK_ALGEBRAIC) && inst->mode != M_ERROR) ensure_derived(inst);
     switch (v->kind) {
     case VK_TIME: return inst->time;
     case VK_PARAMETER: return (inst->pending ? inst->p_pending : inst->p)[v->index];
@@ -568,11 +572,13 @@ static double read_value(Instance *inst, const VariableInfo *v) {
     }
 }
 
-static Status prepare_read(Instance *inst) {
+/* What every read needs first: the parameters in effect and, in Initialization Mode, the
+ * discrete start values; `derived`: the derivatives and algebraic variables too. */
+static Status prepare_read(Instance *inst, int derived) {
     Status s = core_ensure_parameters(inst);
     if (s != ST_OK) return s;
     if (inst->mode == M_INIT) initial_discrete(inst);
-    ensure_derived(inst);
+    if (derived) ensure_derived(inst);
     return ST_OK;
 }
 
@@ -590,7 +596,7 @@ Status core_get_real(Instance *inst, const unsigned *vr, size_t n, double *value
     Status s;
     if (n == 0) return ST_OK;
     if (core_null(inst, "GetReal", vr, "vr") || core_null(inst, "GetReal", value, "value")) return ST_ERROR;
-    if (inst->mode != M_ERROR && (s = prepare_read(inst)) != ST_OK) return s;
+    if (inst->mode != M_ERROR && (s = prepare_read(inst, 0)) != ST_OK) return s;
     for (i = 0; i < n; i++) {
         const VariableInfo *v = lookup(inst, vr[i], "GetReal", 0);
         if (!v) return ST_ERROR;
@@ -608,7 +614,7 @@ static Status get_whole(Instance *inst, const unsigned *vr, size_t n, int *value
     Status s;
     if (n == 0) return ST_OK;
     if (core_null(inst, function, vr, "vr") || core_null(inst, function, value, "value")) return ST_ERROR;
-    if (inst->mode != M_ERROR && (s = prepare_read(inst)) != ST_OK) return s;
+    if (inst->mode != M_ERROR && (s = prepare_read(inst, 0)) != ST_OK) return s;
     for (i = 0; i < n; i++) {
         const VariableInfo *v = lookup(inst, vr[i], function, type);
         if (!v) return ST_ERROR;
@@ -810,7 +816,7 @@ Status core_get_derivatives(Instance *inst, double *dx, size_t nx) {
     Status s;
     if (check_nx(inst, "GetDerivatives", nx) != ST_OK) return ST_ERROR;
     if (nx && core_null(inst, "GetDerivatives", dx, "derivatives")) return ST_ERROR;
-    if ((s = prepare_read(inst)) != ST_OK) return s;
+    if ((s = prepare_read(inst, 1)) != ST_OK) return s;
     for (i = 0; i < nx; i++) {
         if (!isfinite(inst->dx[i]))
             return core_fail(inst, ST_ERROR, "the derivative of %s is not finite at t = %.16g",
@@ -835,7 +841,7 @@ Status core_get_event_indicators(Instance *inst, double *indicators, size_t ni) 
     if (ni != (size_t)m->ni)
         return core_fail(inst, ST_ERROR, "GetEventIndicators: %zu indicators asked, the model has %d", ni, m->ni);
     if (ni && core_null(inst, "GetEventIndicators", indicators, "eventIndicators")) return ST_ERROR;
-    if ((s = prepare_read(inst)) != ST_OK) return s;
+    if ((s = prepare_read(inst, 1)) != ST_OK) return s;
     for (i = 0; i < ni; i++) {
         indicators[i] = inst->z[(size_t)(m->nz - m->ni) + i];
         if (!isfinite(indicators[i]))
