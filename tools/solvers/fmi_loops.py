@@ -10,7 +10,7 @@ import hashlib
 import os
 import subprocess
 import tempfile
-from ctypes import POINTER, c_double, c_int, c_longlong, c_uint, c_void_p
+from ctypes import POINTER, byref, c_char, c_double, c_int, c_longlong, c_uint, c_void_p
 from functools import lru_cache
 from pathlib import Path
 
@@ -78,18 +78,20 @@ class _Address(c_void_p):
     __slots__ = ("array",)
 
 
-def doubles(a: np.ndarray) -> _Address:
+def doubles(a: np.ndarray):
     return _pointer(a, np.float64)
 
 
-def ints(a: np.ndarray) -> _Address:
+def ints(a: np.ndarray):
     return _pointer(a, np.intc)
 
 
-def _pointer(a: np.ndarray, dtype) -> _Address:
+def _pointer(a: np.ndarray, dtype):
     """The C loops read arrays as flat, row-major memory: anything else would be read wrong silently."""
     if a.dtype != dtype or not a.flags.c_contiguous:
         raise ValueError(f"a C loop needs a row-major {np.dtype(dtype)} array, not {a.dtype} {a.flags.c_contiguous=}")
+    if a.size and a.flags.writeable:  # through the buffer protocol, 3x faster: the reference keeps the array alive
+        return byref(c_char.from_buffer(a))
     address = _Address(a.__array_interface__["data"][0])
     address.array = a
     return address
