@@ -64,6 +64,44 @@ def test_a_crossed_train_gets_the_gradient_of_the_train_it_describes(fmu_dir):
     assert np.array_equal(np.r_[0.0, d_t_x], np.r_[0.0, d_t][swap]) and np.array_equal(d_a_x, d_a[swap])
 
 
+def test_a_selection_of_columns_without_df_dp_gets_its_own_count_whatever_came_before(fmu_dir, monkeypatch):
+    """The C gradient takes the selected columns' count from the selection itself. With the time
+    columns' df/dp nonzeros left out of the placements (as for a model whose selected columns
+    have none: their nonzeros are the same, none, whatever their number), 8 columns after 3 and
+    3 after 8 are the selections' own gradients; a count kept from the earlier call left entries
+    unwritten, or wrote past the gradient's end."""
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    file = FmuFile(paths.fmu_path(problem.model, fmu_dir))
+    shooting = PulseShooting(file, problem)
+    try:
+        adjoint = shooting.adjoint
+        model, placement = adjoint.model, adjoint.model._placement
+
+        def without_times(columns):
+            keep, rows, places = placement(columns)
+            quantity = model.patterns[1][1][keep] >= shooting.pulse.capacity
+            return keep[quantity], rows[quantity], places[quantity]
+
+        monkeypatch.setattr(model, "_placement", without_times)
+        monkeypatch.setattr(model, "_placements", {})
+        _, times, values = shooting._ordered(np.linspace(0.0, 0.35, 8), shooting.values())
+        train = shooting._train(times, values)
+
+        def gradient(columns):
+            adjoint.reset()
+            return adjoint.gradients(train, columns)[1].copy()
+
+        alone = {n: gradient(np.arange(n)) for n in (3, 8)}
+        assert np.array_equal(alone[8][:3], alone[3]) and np.abs(alone[8]).max() > 0  # the jumps' terms
+        for first, then in ((3, 8), (8, 3)):
+            model._placements.clear()
+            gradient(np.arange(first))
+            assert np.array_equal(gradient(np.arange(then)), alone[then])
+    finally:
+        shooting.close()
+        file.close()
+
+
 PULSE_MODELS = ["DingForceFatigue", "Ding2007", "Hmed2018", "Marion2009", "Marion2013", "Marion2013PulseWidth"]
 
 

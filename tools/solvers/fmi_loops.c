@@ -395,7 +395,7 @@ int train_gradient(void *c, void *do_step, void *set_real, void *get_real, const
                    double limit, double *N, double *bound, double *gradient, double *value, int *groups,
                    int *fmi_status) {
     size_t nodes = (size_t)P * s;
-    double *node_t = malloc(sizeof(double) * (nodes + nodes * nx + 2 * (size_t)P + (size_t)P * nx + nodes * nx
+    double *node_t = malloc(sizeof(double) * (nodes + nodes * nx + (size_t)P + (size_t)P * nx + nodes * nx
                                               + nodes * (nkeep > 0 ? nkeep : 1) + (size_t)P * nsel
                                               + (size_t)P * nx + nx + 2 * (size_t)nr + 2 * (size_t)nx));
     int *ints = malloc(sizeof(int) * 2 * (size_t)(P > 0 ? P : 1));

@@ -12,7 +12,8 @@ continuous). The Co-Simulation FMU gives the states at the collocation nodes (th
 integrator as the objective); the partial derivatives df/dx, df/dp and the jumps come from the
 model's Modelica source (the compiler's front end, as CasADi expressions), where p and the
 relations are explicit; the costate is integrated by the 3-stage Gauss collocation of
-shooting.py (fmi_loops.costate_sweep). Each segment between events is split into panels that
+shooting.py (fmi_loops.costate_sweep); from the FMU's sweep to the jumps, a gradient is one C
+call (fmi_loops.train_gradient). Each segment between events is split into panels that
 grow geometrically from the event (df/dx changes fastest just after a pulse: the Hill factor
 of the force follows CN) up to h * rho(df/dx) <= PANEL_STIFFNESS (rho: spectral radius). On
 the Bakir trains this agrees with differences of an independent integration to about 1e-7
@@ -43,10 +44,10 @@ class ModelDerivatives:
     """df/dx and df/dp_selected (nonzeros), f, and the event times tau(p) with dtau/dp_selected
     of a model, as compiled C built from its Modelica source once and then kept in the cache
     (paths.cache_dir) under modelica.source_key and the selection. Each is a CasADi function of
-    (t, x, p, r), called at many points in one Python call (fmi_loops.casadi_sweep and
-    model_jacobians). The derivatives also read the work that changes only with the relations
-    (the compiler's frozen pass, fmu_build/frozen.py): computed once per group of nodes, they cost
-    one exp per node instead of one per pulse slot."""
+    (t, x, p, r), called at many points in one Python call (fmi_loops.casadi_sweep, and
+    model_jacobians inside train_gradient). The derivatives also read the work that changes only
+    with the relations (the compiler's frozen pass, fmu_build/frozen.py): computed once per group
+    of nodes, they cost one exp per node instead of one per pulse slot."""
 
     FORMAT = "4"  # of the cached folder: bump when _build writes something else
 
@@ -121,10 +122,11 @@ class ModelDerivatives:
 
     def train_arguments(self, columns) -> tuple:
         """The model's arguments of fmi_loops.train_gradient for the selected `columns`: its
-        functions, the sparsity of its derivatives and the nonzeros of df/dp in those columns."""
-        keep, rows, places = self._placement(columns)
-        key = ("train", keep.tobytes(), places.tobytes())
+        functions, the sparsity of its derivatives, the nonzeros of df/dp in those columns and
+        how many columns there are."""
+        key = ("train", np.asarray(columns, dtype=np.int64).tobytes())
         if key not in self._placements:
+            keep, rows, places = self._placement(columns)
             (rows0, cols0), (rows1, _) = self.patterns
             self._placements[key] = (*self._functions["frozen"], *self._functions["derivatives"],
                                      *self._functions["rhs"], self.nr, self.nfz, len(rows0), ints(rows0), ints(cols0),
