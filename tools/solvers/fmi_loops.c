@@ -368,7 +368,7 @@ int model_jacobians(void *frozen_, const casadi_int *frozen_sz, void *derivative
     return status;
 }
 
-/* J and dJ/dp of a pulse train in one call (pulse_gradient.PulseAdjoint._evaluate): the states
+/* J and dJ/dp of a pulse train in one call (pulse_gradient.PulseAdjoint._run): the states
  * at the s Gauss nodes of P panels (node_sweep on panel_edges, one panel per interval), the
  * running reward L = -w (x_k - c0 - c1 t)^2 of a tracking term (segments: (P, 3) of w, c0, c1
  * per panel, and k = tracked; NULL without one), df/dx and df/dp (model_jacobians), the costate
