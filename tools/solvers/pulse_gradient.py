@@ -329,7 +329,6 @@ class PulseAdjoint:
                    -5: FloatingPointError("the model's right-hand side failed")}[status]
         if N is None:
             return float(value[0]), None, 0.0
-        model.groups = int(counts[0])
         doubtful = N[:, s // 2][~(bound <= limit)]  # a NaN bound (0 * inf in the scaling) is doubtful too
         return float(value[0]), gradient, float(np.abs(np.linalg.eigvals(doubtful)).max()) if len(doubtful) else 0.0
 
