@@ -13,6 +13,22 @@ sys.path.insert(0, str(Path(__file__).parent))  # the tests' own helpers
 MODELICA = ROOT / "modelica" / "MuscleFatigue"
 
 
+def _end_start_processes():
+    pulses = sys.modules.get("fatigue_opt.solvers.pulses")
+    if pulses is not None:
+        pulses.end_start_processes()
+
+
+@pytest.fixture(autouse=True)
+def _no_start_process_outlives_its_test():
+    """The pulse multi-start keeps its start processes from one solve to the next (solvers/
+    pulses.py): a test's monkeypatches would live on in them, and a session fixture's solve
+    would leave them to the next test. Each test begins and ends without them."""
+    _end_start_processes()
+    yield
+    _end_start_processes()
+
+
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
     """A fresh build; or, with $FATIGUE_OPT_FMUS (make mutants shares one build), that

@@ -80,6 +80,75 @@ def test_the_starts_on_two_processes_give_the_train_of_one(fmu_dir, monkeypatch)
     assert heard[1] == one.history and sorted(heard[2]) == sorted(two.history)
 
 
+def _cpu_ticks(pid: int) -> int:
+    """The CPU time a process has used, in clock ticks (utime + stime of /proc/PID/stat)."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return int(fields[11]) + int(fields[12])
+
+
+def test_the_start_process_is_kept_for_the_next_multi_starts_and_each_gives_the_train_of_one(fmu_dir, monkeypatch):
+    """The start process forked at the first multi-start runs starts of the next ones: of the
+    same problem on its copy of the first shooting, of another problem (another count) on a
+    shooting it opens itself; every solve gives the train of one process."""
+    from dataclasses import replace
+
+    from fatigue_opt.solvers import pulses
+
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    other = replace(problem, count=6, t_final=0.3, times=None)
+    alone = {name: _solve_on(1, p, fmu_dir, monkeypatch) for name, p in (("8", problem), ("6", other))}
+    pid, ticks = None, 0
+    for name, p in (("8", problem), ("8", problem), ("6", other), ("8", problem)):
+        two = _solve_on(2, p, fmu_dir, monkeypatch)
+        assert two.solver["start_processes"] == 2
+        assert two.pulses == alone[name].pulses and two.objective == alone[name].objective
+        assert two.history == alone[name].history and two.solver["fmu_evaluations"] == alone[name].solver[
+            "fmu_evaluations"]
+        (kept,) = pulses._Kept.processes
+        assert kept.process.is_alive() and kept.process.pid == (pid or kept.process.pid)
+        pid, before, ticks = kept.process.pid, ticks, _cpu_ticks(kept.process.pid)
+        assert ticks > before  # it ran starts of this solve (each takes 15-50 ms of CPU)
+
+
+def test_a_multi_start_while_another_thread_s_has_the_start_processes_runs_on_this_one(fmu_dir, monkeypatch):
+    from fatigue_opt.solvers import pulses
+
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    alone = _solve_on(1, problem, fmu_dir, monkeypatch)
+    taken, release = threading.Event(), threading.Event()
+
+    def another_multi_start():  # holds them as a multi-start of that thread would
+        with pulses._Kept.lock:
+            taken.set()
+            release.wait(60)
+
+    other = threading.Thread(target=another_multi_start)
+    other.start()
+    try:
+        taken.wait(60)
+        here = _solve_on(2, problem, fmu_dir, monkeypatch)
+    finally:
+        release.set()
+        other.join()
+    assert here.solver["start_processes"] == 1 and not pulses._Kept.processes
+    assert here.pulses == alone.pulses and here.objective == alone.objective and here.history == alone.history
+
+
+def test_the_process_keeping_start_processes_runs_blas_on_one_thread_until_it_ends_them(fmu_dir, monkeypatch):
+    from threadpoolctl import threadpool_info
+
+    from fatigue_opt.solvers import pulses
+
+    def blas_threads():
+        return [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
+
+    before = blas_threads()
+    _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch)
+    assert pulses._Kept.processes and set(blas_threads()) == {1}
+    pulses.end_start_processes()
+    assert blas_threads() == before and not pulses._Kept.processes
+
+
 def test_cancel_ends_the_start_processes_and_keeps_the_finished_starts(fmu_dir, monkeypatch):
     import multiprocessing
 

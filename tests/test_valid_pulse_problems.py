@@ -145,6 +145,7 @@ def test_a_failed_start_keeps_the_best_of_the_others(fmu_dir, monkeypatch):
         return real(function, z0, *args, **kw)
 
     monkeypatch.setattr(pulses, "minimize", minimize_refused_in_start_2)
+    pulses.end_start_processes()  # the one kept from the first solve has the module as it was then
     solution = solve(problem, fmu_dir)
     assert solution.solver["failed_starts"] == ["start 2: DingForceFatigue.fmu: a probe the FMU refused"]
     assert solution.solver["start_objectives"] == [every[0], every[2]]

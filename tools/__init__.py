@@ -11,7 +11,7 @@ _API = frozenset({
     "EffortProblem", "PulseProblem", "SolverOptions", "ProblemError", "load_problem", "save_problem",
     "seed_problem", "seed_names", "validated", "changed",
     "run", "evaluate", "baseline", "Monitor", "ensure_fmus", "solve", "solve_to", "solve_and_certify",
-    "baseline_strategy", "baseline_result",
+    "baseline_strategy", "baseline_result", "end_start_processes",
     "Result", "ResultError", "read_result",
 })
 

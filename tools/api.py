@@ -45,7 +45,7 @@ __all__ = [
     "seed_problem", "seed_names", "validated", "changed",
     # solving
     "run", "evaluate", "baseline", "Monitor", "ensure_fmus", "solve", "solve_to", "solve_and_certify",
-    "baseline_strategy", "baseline_result",
+    "baseline_strategy", "baseline_result", "end_start_processes",
     # results
     "Result", "ResultError", "read_result",
 ]
@@ -168,6 +168,16 @@ def solve_and_certify(problem: Problem, fmu_dir: Path | None = None, monitor: Mo
         from fatigue_opt.certify import certify_result
         data["certificate"] = certify_result(data, fmu_dir)
     return solution, data
+
+
+def end_start_processes() -> None:
+    """End the processes that the pulse multi-start keeps from one solve to the next (one per
+    core beyond this process's, forked at its first multi-start; they hold copies of the files
+    and sockets open then), and lift the one-thread BLAS limit this process holds with them.
+    The next multi-start forks new ones; at exit, multiprocessing ends them."""
+    from fatigue_opt.solvers.pulses import end_start_processes as end
+
+    end()
 
 
 def _monitor(monitor: Monitor | None, progress: Progress | None, log: Callable[[str], None] | None) -> Monitor:

@@ -18,6 +18,7 @@ today, and with them their optima.)
 from __future__ import annotations
 
 import os
+import threading
 
 import numpy as np
 from scipy.optimize import minimize
@@ -357,9 +358,7 @@ class PulseSteps:
 
     def optimize(self, shooting: PulseShooting, problem: PulseProblem, monitor: Monitor,
                  history: list[float]) -> Outcome:
-        # the adjoint's algebra is many small matrices (blas.py); the starts' processes inherit the limit
-        with one_blas_thread():
-            times, values, value, status, message, info = _multistart(shooting, problem, monitor, history)
+        times, values, value, status, message, info = _multistart(shooting, problem, monitor, history)
         return Outcome((times, values), value, status, message, info)
 
     def sample(self, shooting: PulseShooting, problem: PulseProblem, outcome: Outcome) -> Sample:
@@ -388,22 +387,16 @@ def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor
     values0 = shooting.values()
     starts = feasible_starts(problem) if opt_t else [np.array(problem.start_times())]
     workers = start_workers(len(starts))
-    if workers > 1:
-        outcomes = _starts_in_processes(shooting, problem, starts, values0, monitor, history, workers)
+    if workers > 1 and _Kept.lock.acquire(blocking=False):  # another thread's multi-start may have them
+        try:
+            outcomes = _starts_in_processes(shooting, problem, starts, values0, monitor, history, workers)
+        finally:
+            _Kept.lock.release()
     else:
-        outcomes, iteration = [], 0
-        for index, times0 in enumerate(starts):
-            if monitor.cancelled:
-                break
-
-            def report(value, index=index):
-                nonlocal iteration
-                iteration += 1
-                history.append(value)
-                monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
-                return not monitor.cancelled
-
-            outcomes.append(_one_start(shooting, problem, index, times0, values0, report))
+        workers = 1
+        # the adjoint's algebra is many small matrices (blas.py)
+        with one_blas_thread():
+            outcomes = _starts_here(shooting, problem, starts, values0, monitor, history)
     runs = [o[1] for o in outcomes if o[0] == "run"]
     failures = [o[1] for o in outcomes if o[0] == "failure"]
     failed = {"failed_starts": failures} if failures else {}
@@ -429,6 +422,24 @@ def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor
             "start_objectives": [r[0] for r in runs], "optimizer_message": str(result.message),
             "start_processes": workers, **failed}
     return times, values, value, status, message, info
+
+
+def _starts_here(shooting, problem, starts, values0, monitor: Monitor, history: list[float]) -> list[tuple]:
+    """The starts one after the other on this process, until a Cancel."""
+    outcomes, iteration = [], 0
+    for index, times0 in enumerate(starts):
+        if monitor.cancelled:
+            break
+
+        def report(value, index=index):
+            nonlocal iteration
+            iteration += 1
+            history.append(value)
+            monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
+            return not monitor.cancelled
+
+        outcomes.append(_one_start(shooting, problem, index, times0, values0, report))
+    return outcomes
 
 
 def _one_start(shooting: PulseShooting, problem: PulseProblem, index: int, times0, values0: dict, report) -> tuple:
@@ -534,30 +545,96 @@ class _ChildFailed(Exception):
         self.error, self.where = error, where
 
 
-def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, history: list[float],
-                         workers: int) -> list[tuple]:
-    """The starts on this process and workers - 1 forked children, each on its copy of the open
-    FMU instance and each taking the next start no process has taken. The monitor hears of each
-    iteration as it comes, and Cancel ends the children; the history is in start order, as the
-    starts one after the other would give it."""
-    import multiprocessing
-    from multiprocessing.connection import wait
+def _shooting_key(shooting: PulseShooting) -> tuple:
+    """What a start process's shooting must share with a multi-start's to run its starts."""
+    return str(shooting.file.path), shooting.file.sha256, shooting.problem
 
-    context = multiprocessing.get_context("fork")
-    shooting.adjoint  # made once here, not in each process
-    _return_free_memory()
-    taken = context.Value("i", 0, lock=True)  # the next start to take
 
-    def take():
-        with taken.get_lock():
-            index = taken.value
-            taken.value += 1
-        return index if index < len(starts) else None
+class _StartProcess:
+    """A forked process that runs starts of this process's multi-starts and is kept from one to
+    the next (_Kept). Forked at the first, on its copy of that multi-start's shooting, it opens
+    its own for another problem or FMU. Forked anew at each multi-start, it cost its fork, its
+    start, its exit, and both processes' copy-on-write faults after the fork: about 15 of the
+    90 ms of the 8-pulse solve."""
 
-    def child(send):
-        _parent_hears_ctrl_c()
-        try:
-            while (index := take()) is not None:
+    def __init__(self, context, shooting: PulseShooting, taken):
+        receive_tasks, self.tasks = context.Pipe(duplex=False)
+        self.results, send_results = context.Pipe(duplex=False)
+        self.process = context.Process(target=_serve, args=(receive_tasks, send_results, shooting, taken),
+                                       daemon=True)
+        self.process.start()
+        receive_tasks.close()
+        send_results.close()
+
+    def stop(self):
+        """Terminated if it still runs, and waited for; what it sent can still be read."""
+        self.tasks.close()
+        if self.process.is_alive():
+            self.process.terminate()
+        self.process.join()
+
+
+class _Kept:
+    """This process's start processes, the start counter they share with it, and its BLAS limit
+    of one thread, held while it keeps them: more threads would spin on their cores. (Lifted
+    after the first multi-start, the limit made OpenBLAS start its threads, numpy's and scipy's,
+    which spun for about 30 ms each into the second.)"""
+    processes: list[_StartProcess] = []
+    taken = None
+    blas = None
+    lock = threading.RLock()  # held by the multi-start that uses them
+
+
+def end_start_processes():
+    """End the start processes this process keeps and lift its BLAS limit (see _Kept); the next
+    multi-start forks new ones. At exit, multiprocessing ends them."""
+    with _Kept.lock:
+        for kept in _Kept.processes:
+            kept.stop()
+            kept.results.close()
+        _Kept.processes, _Kept.taken = [], None
+        if _Kept.blas is not None:
+            _Kept.blas.restore_original_limits()
+            _Kept.blas = None
+
+
+def _start_processes(context, shooting: PulseShooting, count: int) -> list[_StartProcess]:
+    """`count` start processes: the kept ones if they are enough and alive, else forked now."""
+    if len(_Kept.processes) < count or not all(kept.process.is_alive() for kept in _Kept.processes[:count]):
+        end_start_processes()
+        _return_free_memory()
+        _Kept.blas = one_blas_thread()  # the adjoint's algebra is many small matrices (blas.py); inherited
+        _Kept.taken = context.Value("i", 0, lock=True)
+        _Kept.processes = [_StartProcess(context, shooting, _Kept.taken) for _ in range(count)]
+    return _Kept.processes[:count]
+
+
+def _take(taken, starts: int):
+    """The next start no process has taken, or None."""
+    with taken.get_lock():
+        index = taken.value
+        taken.value += 1
+    return index if index < starts else None
+
+
+def _serve(tasks, send, shooting: PulseShooting, taken):
+    """A start process: for each multi-start it hears of, the starts it takes, then "idle"; it
+    ends when this process closes its end of the tasks, or after a failure, which it sends."""
+    _parent_hears_ctrl_c()
+    key = _shooting_key(shooting)
+    try:
+        while True:
+            try:
+                task_key, starts, values0 = tasks.recv()
+            except EOFError:
+                return
+            if task_key != key:  # or a start failed on it: a refusal may leave the instance unusable
+                path, _, problem = task_key
+                shooting.close()
+                shooting.file.close()
+                shooting = PulseShooting(FmuFile(path), problem)
+                key = _shooting_key(shooting)
+            while (index := _take(taken, len(starts))) is not None:
                 own, before = [], shooting.evaluations
 
                 def report(value, index=index):
@@ -565,36 +642,63 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
                     send.send(("iteration", index, value))  # the parent's monitor hears of every iteration
                     return True  # Cancel: the parent ends this process
 
-                outcome = _one_start(shooting, problem, index, starts[index], values0, report)
+                outcome = _one_start(shooting, shooting.problem, index, starts[index], values0, report)
                 send.send(("done", index, outcome, own, shooting.evaluations - before))
-        except BaseException as exc:  # to be raised in the parent, as the start's own error
-            import pickle
-            import traceback
+                if outcome[0] == "failure":
+                    key = None
+            send.send(("idle",))  # past its last take: the counter may be set for the next multi-start
+    except BaseException as exc:  # to be raised in the parent, as the start's own error
+        import pickle
+        import traceback
 
-            try:
-                pickle.loads(pickle.dumps(exc))  # it reaches the parent as itself, or as its text
-            except Exception:
-                exc = RuntimeError(f"a start process failed: {exc!r}")
-            send.send(("error", exc, traceback.format_exc()))
+        try:
+            pickle.loads(pickle.dumps(exc))  # it reaches the parent as itself, or as its text
+        except Exception:
+            exc = RuntimeError(f"a start process failed: {exc!r}")
+        send.send(("error", exc, traceback.format_exc()))
 
-    iteration, done, pipes, children, late_failures = 0, {}, [], [], []
+
+def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, history: list[float],
+                         workers: int) -> list[tuple]:
+    """The starts on this process and workers - 1 start processes (kept, or forked on copies of
+    the open FMU instance), each taking the next start no process has taken. The monitor hears
+    of each iteration as it comes, and Cancel ends the start processes; the history is in start
+    order, as the starts one after the other would give it."""
+    import multiprocessing
+    from multiprocessing.connection import wait
+
+    context = multiprocessing.get_context("fork")
+    shooting.adjoint  # made once here, not in each process
+    processes = _start_processes(context, shooting, workers - 1)
+    taken = _Kept.taken
+    with taken.get_lock():
+        taken.value = 0
+    task = (_shooting_key(shooting), starts, values0)
+    for kept in processes:
+        kept.tasks.send(task)
+    pipes = [kept.results for kept in processes]  # of the processes still running starts of this multi-start
+    iteration, done, late_failures = 0, {}, []
 
     def tell(index, value):  # the monitor hears of every iteration, of any process, as it comes
         nonlocal iteration
         iteration += 1
         monitor.iteration(f"{problem.name} start {index + 1}/{len(starts)}", iteration, value, "")
 
-    def take_in(message):
+    def take_in(message) -> bool:
+        """False once the process has taken its last start of this multi-start."""
         if message[0] == "iteration":
             tell(*message[1:])
         elif message[0] == "done":
             done[message[1]] = message[2:]
+        elif message[0] == "idle":
+            return False
         else:  # past this process's own start, which would take an FmuError for its own failure
             raise _ChildFailed(*message[1:])
+        return True
 
     def hear(receive):
         """At most HEARD_AT_ONCE messages a child has sent, none once cancelled; False once
-        the child has closed its end. Bounded, so that this process goes back to its own start
+        the child is idle or has ended. Bounded, so that this process goes back to its own start
         and to Cancel: a child sends faster than a slow monitor hears (the desktop tool's, while
         its window draws), and a drain until the pipe is empty could last all the child's starts."""
         for _ in range(HEARD_AT_ONCE):
@@ -604,7 +708,8 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
                 message = receive.recv()
             except EOFError:
                 return False
-            take_in(message)
+            if not take_in(message):
+                return False
         return True
 
     def drain():
@@ -624,15 +729,9 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
             elif message[0] == "error":
                 late_failures.append(f"a start process failed (heard after the Cancel): {message[1]!r}")
 
+    finished = False
     try:
-        for _ in range(workers - 1):
-            receive, send = context.Pipe(duplex=False)
-            process = context.Process(target=child, args=(send,), daemon=True)
-            process.start()
-            send.close()
-            pipes.append(receive)
-            children.append(process)
-        while not monitor.cancelled and (index := take()) is not None:  # this process's share
+        while not monitor.cancelled and (index := _take(taken, len(starts))) is not None:  # this process's share
             own = []
 
             def report(value, index=index):
@@ -643,25 +742,25 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
 
             outcome = _one_start(shooting, problem, index, starts[index], values0, report)
             done[index] = (outcome, own, 0)  # its evaluations are this shooting's already
-        while pipes and not monitor.cancelled:  # the children's last starts
+        while pipes and not monitor.cancelled:  # the start processes' last starts
             wait(pipes, timeout=0.02)
             drain()
-        if monitor.cancelled:  # the children end here, with their unfinished starts; their finished ones are kept
-            _end(children)
+        if monitor.cancelled:  # the start processes end here, with their unfinished starts; their finished ones are kept
+            for kept in processes:
+                kept.stop()
             for receive in pipes:
                 what_is_left(receive)
+        elif len(done) < len(starts):
+            end_start_processes()
+            raise RuntimeError(f"a start process ended without its start's result (exit codes "
+                               f"{[kept.process.exitcode for kept in processes]})")
         else:
-            for process in children:  # each has closed its pipe: it is ending
-                process.join()
-            if len(done) < len(starts):
-                raise RuntimeError(f"a start process ended without its start's result (exit codes "
-                                   f"{[process.exitcode for process in children]})")
+            finished = True
     except _ChildFailed as failed:
         raise failed.error from RuntimeError(f"in the start process:\n{failed.where}")
     finally:
-        _end(children)
-        for receive in pipes:
-            receive.close()
+        if not finished:  # a Cancel, a failure here or in a start process: none is kept
+            end_start_processes()
     outcomes = []
     for index in sorted(done):
         outcome, own, evaluations = done[index]
@@ -669,14 +768,6 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
         history += own
         outcomes.append(outcome)
     return outcomes + [("failure", text) for text in late_failures]
-
-
-def _end(children):
-    """Each start process still running is terminated; each is waited for."""
-    for process in children:
-        if process.is_alive():
-            process.terminate()
-        process.join()
 
 
 def _train_of(unpacked):
