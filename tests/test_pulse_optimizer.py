@@ -134,6 +134,119 @@ def test_a_multi_start_while_another_thread_s_has_the_start_processes_runs_on_th
     assert here.pulses == alone.pulses and here.objective == alone.objective and here.history == alone.history
 
 
+def test_a_solve_inside_a_progress_callback_runs_on_its_own_process_and_both_are_right(fmu_dir, monkeypatch):
+    """The inner multi-start must not take the start processes the outer one is using."""
+    from dataclasses import replace
+
+    from fatigue_opt.progress import Monitor
+
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    six = replace(problem, count=6, t_final=0.3, times=None)
+    alone, alone_six = _solve_on(1, problem, fmu_dir, monkeypatch), _solve_on(1, six, fmu_dir, monkeypatch)
+    inner = []
+
+    def solve_once(i, j):
+        if i == 3 and not inner:
+            inner.append(solve(six, fmu_dir))
+
+    outer = _solve_on(2, problem, fmu_dir, monkeypatch, Monitor(on_iteration=solve_once))
+    assert inner[0].solver["start_processes"] == 1 and outer.solver["start_processes"] == 2
+    assert inner[0].pulses == alone_six.pulses and inner[0].objective == alone_six.objective
+    assert outer.pulses == alone.pulses and outer.objective == alone.objective and outer.history == alone.history
+
+
+def _objective_in_a_forked_child(problem, fmu_dir) -> float:
+    return solve(problem, fmu_dir).objective
+
+
+def test_a_process_forked_from_one_that_keeps_start_processes_solves_on_its_own(fmu_dir, monkeypatch):
+    """A user's fork child inherits the record of its parent's start processes, not the processes."""
+    import concurrent.futures
+    import multiprocessing
+
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    kept = _solve_on(2, problem, fmu_dir, monkeypatch)
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
+        assert pool.submit(_objective_in_a_forked_child, problem, fmu_dir).result(timeout=300) == kept.objective
+
+
+def test_a_problem_holding_an_array_is_run_by_the_start_processes(fmu_dir, monkeypatch):
+    from dataclasses import replace
+
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    problem = replace(problem, times=np.array(problem.times))  # the starting train, as an array
+    alone = _solve_on(1, problem, fmu_dir, monkeypatch)
+    for _ in range(2):  # on the first shooting's copy, then on its own (the problem is another object)
+        two = _solve_on(2, problem, fmu_dir, monkeypatch)
+        assert two.pulses == alone.pulses and two.objective == alone.objective and two.history == alone.history
+
+
+def test_a_start_process_leaves_its_starts_to_this_one_when_the_fmu_file_changed_after_this_one_opened_it(
+        fmu_dir, monkeypatch, tmp_path):
+    """As when a rebuild in another terminal replaces the FMU while a solve runs: the start
+    process would open another file than this process's."""
+    import os
+    import shutil
+    import zipfile
+    from dataclasses import replace
+
+    from fatigue_opt.solvers import pulses
+
+    path = tmp_path / "fmus" / "fmi2" / "DingForceFatigue.fmu"
+    path.parent.mkdir(parents=True)
+    shutil.copy(fmu_dir / "fmi2" / "DingForceFatigue.fmu", path)
+    rebuilt = tmp_path / "rebuilt.fmu"  # another file (the same model, for the test's comparison)
+    shutil.copy(path, rebuilt)
+    with zipfile.ZipFile(rebuilt, "a") as archive:
+        archive.writestr("documentation/build.txt", "another build")
+    ran = tmp_path / "pids of the starts"
+    real_start = pulses._one_start
+
+    def start(*args):
+        with open(ran, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        return real_start(*args)
+
+    monkeypatch.setattr(pulses, "_one_start", start)  # before the fork: the start process has it too
+    problem = load_problem(paths.PROBLEMS / "bakir_times.toml")
+    six = replace(problem, count=6, t_final=0.3, times=None)
+    alone = _solve_on(1, six, tmp_path / "fmus", monkeypatch)
+    _solve_on(2, problem, tmp_path / "fmus", monkeypatch)
+    (kept,) = pulses._Kept.processes
+    real_open = pulses.PulseSteps.open
+
+    def open_then_replaced(self, file, problem):
+        shooting = real_open(self, file, problem)
+        shutil.copy(rebuilt, path)
+        return shooting
+
+    monkeypatch.setattr(pulses.PulseSteps, "open", open_then_replaced)
+    ran.write_text("")
+    two = _solve_on(2, six, tmp_path / "fmus", monkeypatch)
+    assert ran.read_text().split() == [str(os.getpid())] * len(two.solver["start_objectives"])
+    assert kept.process.is_alive()
+    assert two.pulses == alone.pulses and two.objective == alone.objective and two.history == alone.history
+
+
+def test_blas_stays_on_one_thread_while_start_processes_are_kept_whatever_other_threads_hold(fmu_dir, monkeypatch):
+    """Another thread's limit spanning the first multi-start: nested threadpoolctl limits took it
+    for the original, lifted the limit while the processes were kept and left one thread after."""
+    from threadpoolctl import threadpool_info
+
+    from fatigue_opt.solvers import pulses
+    from fatigue_opt.solvers.blas import one_blas_thread
+
+    def blas_threads():
+        return [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
+
+    before = blas_threads()
+    with one_blas_thread():  # as another thread's solve would
+        _solve_on(2, load_problem(paths.PROBLEMS / "bakir_times.toml"), fmu_dir, monkeypatch)
+    assert pulses._Kept.processes and set(blas_threads()) == {1}
+    pulses.end_start_processes()
+    assert blas_threads() == before
+
+
 def test_the_process_keeping_start_processes_runs_blas_on_one_thread_until_it_ends_them(fmu_dir, monkeypatch):
     from threadpoolctl import threadpool_info
 

@@ -18,6 +18,7 @@ today, and with them their optima.)
 from __future__ import annotations
 
 import os
+import pickle
 import threading
 
 import numpy as np
@@ -28,8 +29,7 @@ from fatigue_opt.modelica import declaration
 from fatigue_opt.problems import GAP_TOLERANCE, PulseProblem
 from fatigue_opt.progress import Monitor
 from fatigue_opt.solution import Solution
-from fatigue_opt.solvers import fmi_loops
-from fatigue_opt.solvers.blas import one_blas_thread
+from fatigue_opt.solvers import blas, fmi_loops
 from fatigue_opt.solvers.fmi_loops import doubles
 from fatigue_opt.solvers.pulse_gradient import TrainGradient
 from fatigue_opt.solvers.run import Outcome, Sample, run
@@ -387,15 +387,18 @@ def _multistart(shooting: PulseShooting, problem: PulseProblem, monitor: Monitor
     values0 = shooting.values()
     starts = feasible_starts(problem) if opt_t else [np.array(problem.start_times())]
     workers = start_workers(len(starts))
-    if workers > 1 and _Kept.lock.acquire(blocking=False):  # another thread's multi-start may have them
+    # another multi-start may have them: another thread's, or one in this one's progress callback
+    if workers > 1 and _Kept.lock.acquire(blocking=False):
+        _Kept.owner = threading.get_ident()
         try:
             outcomes = _starts_in_processes(shooting, problem, starts, values0, monitor, history, workers)
         finally:
+            _Kept.owner = None
             _Kept.lock.release()
     else:
         workers = 1
         # the adjoint's algebra is many small matrices (blas.py)
-        with one_blas_thread():
+        with blas.one_blas_thread():
             outcomes = _starts_here(shooting, problem, starts, values0, monitor, history)
     runs = [o[1] for o in outcomes if o[0] == "run"]
     failures = [o[1] for o in outcomes if o[0] == "failure"]
@@ -546,8 +549,9 @@ class _ChildFailed(Exception):
 
 
 def _shooting_key(shooting: PulseShooting) -> tuple:
-    """What a start process's shooting must share with a multi-start's to run its starts."""
-    return str(shooting.file.path), shooting.file.sha256, shooting.problem
+    """What a start process's shooting must share with a multi-start's to run its starts: the
+    FMU's absolute path and SHA-256, and the problem, pickled (a problem may hold arrays)."""
+    return str(shooting.file.path.resolve()), shooting.file.sha256, pickle.dumps(shooting.problem)
 
 
 class _StartProcess:
@@ -581,29 +585,49 @@ class _Kept:
     which spun for about 30 ms each into the second.)"""
     processes: list[_StartProcess] = []
     taken = None
-    blas = None
-    lock = threading.RLock()  # held by the multi-start that uses them
+    pid = None  # of the process that forked them: a process forked from it has none of its own
+    lock = threading.Lock()  # held by the multi-start that uses them
+    owner = None  # the thread of that multi-start
+
+
+def _new_lock_in_a_forked_child():  # another thread may have held it at the fork
+    _Kept.lock, _Kept.owner = threading.Lock(), None
+
+
+os.register_at_fork(after_in_child=_new_lock_in_a_forked_child)
 
 
 def end_start_processes():
     """End the start processes this process keeps and lift its BLAS limit (see _Kept); the next
-    multi-start forks new ones. At exit, multiprocessing ends them."""
+    multi-start forks new ones. At exit, multiprocessing ends them. Not from inside a
+    multi-start of this thread (its progress callback): that multi-start uses them."""
+    if _Kept.owner == threading.get_ident():
+        raise RuntimeError("end_start_processes() inside a pulse multi-start of this thread (its progress "
+                           "callback): the multi-start uses them; call it after the solve")
     with _Kept.lock:
+        _end_kept()
+
+
+def _end_kept():
+    if _Kept.pid == os.getpid():
         for kept in _Kept.processes:
             kept.stop()
             kept.results.close()
-        _Kept.processes, _Kept.taken = [], None
-        if _Kept.blas is not None:
-            _Kept.blas.restore_original_limits()
-            _Kept.blas = None
+    # else: they are the start processes of the process this one was forked from, not this one's
+    if _Kept.pid is not None:
+        blas.release()
+    _Kept.processes, _Kept.taken, _Kept.pid = [], None, None
 
 
 def _start_processes(context, shooting: PulseShooting, count: int) -> list[_StartProcess]:
-    """`count` start processes: the kept ones if they are enough and alive, else forked now."""
-    if len(_Kept.processes) < count or not all(kept.process.is_alive() for kept in _Kept.processes[:count]):
-        end_start_processes()
+    """`count` start processes: the kept ones if they are this process's, enough and alive, else
+    forked now."""
+    if _Kept.pid != os.getpid() or len(_Kept.processes) < count or \
+            not all(kept.process.is_alive() for kept in _Kept.processes[:count]):
+        _end_kept()
         _return_free_memory()
-        _Kept.blas = one_blas_thread()  # the adjoint's algebra is many small matrices (blas.py); inherited
+        blas.hold()  # the adjoint's algebra is many small matrices (blas.py); the processes inherit it
+        _Kept.pid = os.getpid()
         _Kept.taken = context.Value("i", 0, lock=True)
         _Kept.processes = [_StartProcess(context, shooting, _Kept.taken) for _ in range(count)]
     return _Kept.processes[:count]
@@ -629,11 +653,19 @@ def _serve(tasks, send, shooting: PulseShooting, taken):
             except EOFError:
                 return
             if task_key != key:  # or a start failed on it: a refusal may leave the instance unusable
-                path, _, problem = task_key
-                shooting.close()
-                shooting.file.close()
-                shooting = PulseShooting(FmuFile(path), problem)
-                key = _shooting_key(shooting)
+                path, sha256, problem = task_key
+                if shooting is not None:
+                    shooting.close()
+                shooting = key = None
+                try:
+                    shooting = PulseShooting(FmuFile(path), pickle.loads(problem))
+                    key = _shooting_key(shooting)
+                except Exception:  # what that multi-start opened is not there (a file being written): its
+                    pass  # process, which opened the same problem, runs the starts, as below
+                if key is None or key[1] != sha256:  # the file has changed since that multi-start opened it:
+                    key = None  # its starts are left to that process, which has the FMU it opened
+                    send.send(("idle",))
+                    continue
             while (index := _take(taken, len(starts))) is not None:
                 own, before = [], shooting.evaluations
 
@@ -648,7 +680,6 @@ def _serve(tasks, send, shooting: PulseShooting, taken):
                     key = None
             send.send(("idle",))  # past its last take: the counter may be set for the next multi-start
     except BaseException as exc:  # to be raised in the parent, as the start's own error
-        import pickle
         import traceback
 
         try:
@@ -751,7 +782,7 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
             for receive in pipes:
                 what_is_left(receive)
         elif len(done) < len(starts):
-            end_start_processes()
+            _end_kept()
             raise RuntimeError(f"a start process ended without its start's result (exit codes "
                                f"{[kept.process.exitcode for kept in processes]})")
         else:
@@ -760,7 +791,7 @@ def _starts_in_processes(shooting, problem, starts, values0, monitor: Monitor, h
         raise failed.error from RuntimeError(f"in the start process:\n{failed.where}")
     finally:
         if not finished:  # a Cancel, a failure here or in a start process: none is kept
-            end_start_processes()
+            _end_kept()
     outcomes = []
     for index in sorted(done):
         outcome, own, evaluations = done[index]
