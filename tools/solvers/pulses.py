@@ -558,8 +558,8 @@ class _StartProcess:
     """A forked process that runs starts of this process's multi-starts and is kept from one to
     the next (_Kept). Forked at the first, on its copy of that multi-start's shooting, it opens
     its own for another problem or FMU. Forked anew at each multi-start, it cost its fork, its
-    start, its exit, and both processes' copy-on-write faults after the fork: about 15 of the
-    90 ms of the 8-pulse solve."""
+    start, its exit, and both processes' copy-on-write faults after the fork: about 17 of the
+    93 ms of a steady 8-pulse solve."""
 
     def __init__(self, context, shooting: PulseShooting, taken):
         receive_tasks, self.tasks = context.Pipe(duplex=False)
