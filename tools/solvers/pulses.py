@@ -659,13 +659,12 @@ def _serve(tasks, send, shooting: PulseShooting, taken):
                 shooting = key = None
                 try:
                     shooting = PulseShooting(FmuFile(path), pickle.loads(problem))
-                    key = _shooting_key(shooting)
                 except Exception:  # what that multi-start opened is not there (a file being written): its
                     pass  # process, which opened the same problem, runs the starts, as below
-                if key is None or key[1] != sha256:  # the file has changed since that multi-start opened it:
-                    key = None  # its starts are left to that process, which has the FMU it opened
-                    send.send(("idle",))
+                if shooting is None or shooting.file.sha256 != sha256:  # the file has changed since that
+                    send.send(("idle",))  # multi-start opened it: its process, which has the FMU it opened, runs them
                     continue
+                key = task_key
             while (index := _take(taken, len(starts))) is not None:
                 own, before = [], shooting.evaluations
 
