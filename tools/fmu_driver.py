@@ -1,14 +1,18 @@
 """The optimizer's access to an FMU: fmpy's low-level FMI 2.0 classes, opened once and reused.
 
 An FmuInstance is one Co-Simulation or Model Exchange instance. Arrays passed to the FMU are
-allocated once; every failing call raises FmuError with the message the FMU logged.
+allocated once; every failing call raises FmuError with the message the FMU logged. A closed
+instance is kept for the next open of the same FMU (FmuFile.open), unless a call failed on it.
 """
 from __future__ import annotations
 
 import hashlib
 import itertools
+import os
 import pickle
+import threading
 import zipfile
+from collections import OrderedDict
 from ctypes import POINTER, byref, c_double, c_int, c_size_t, c_uint, c_void_p, cast
 from functools import lru_cache
 from pathlib import Path
@@ -65,6 +69,18 @@ def _raw_functions(dll):
         function.argtypes, function.restype = argtypes, c_int
         setattr(raw, attribute, function)
     return raw
+
+
+class ParameterLayout:
+    """A fixed tuple of parameter names whose values travel as one float array in this order:
+    for a loop that sets the same parameters at every run (a pulse train), where a dict would
+    be built and read name by name each time. FmuInstance.initialize_values and the pulse
+    adjoint's parameter vector find their positions once per tuple of names."""
+
+    __slots__ = ("names",)
+
+    def __init__(self, names):
+        self.names = tuple(names)
 
 
 class FmuError(RuntimeError):
@@ -125,7 +141,15 @@ class FmuFile:
 
     def open(self, kind: str = "CS", tolerance: float = 1e-10, stop_time: float | None = None,
              parameters: dict | None = None, name: str = "optimizer") -> "FmuInstance":
-        return FmuInstance(self, kind, tolerance, stop_time, parameters or {}, name)
+        """An instance of this FMU, started at t = 0 with the parameters: one closed in good
+        order before (its fmi2Reset and the parameters make it as a new one), else a new one."""
+        with _IDLE_LOCK:
+            idle = _IDLE.get((self.directory, kind, name))
+            instance = idle.pop() if idle else None
+        if instance is None:
+            return FmuInstance(self, kind, tolerance, stop_time, parameters or {}, name)
+        instance.reopen(self, tolerance, stop_time, parameters or {})
+        return instance
 
     def close(self):
         """Nothing to free: the unpacked FMU stays in the cache for the next FmuFile."""
@@ -135,10 +159,26 @@ class FmuFile:
         return self._dir
 
 
+# Instances closed in good order, by (unpacked FMU, kind, instance name), for the next open:
+# fmpy's wrapping of the FMI functions alone takes about 1.2 ms per instance, a few % of a
+# solve. The keys used last are kept; an instance beyond IDLE_PER_KEY or IDLE_KEYS is freed.
+_IDLE: OrderedDict[tuple, list["FmuInstance"]] = OrderedDict()
+_IDLE_LOCK = threading.Lock()
+IDLE_PER_KEY, IDLE_KEYS = 2, 8
+
+
+def _new_idle_lock_in_a_forked_child():  # another thread may have held it at the fork
+    global _IDLE_LOCK
+    _IDLE_LOCK = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_new_idle_lock_in_a_forked_child)
+
+
 class FmuInstance:
     def __init__(self, file: FmuFile, kind: str, tolerance: float, stop_time: float | None, parameters: dict,
                  name: str):
-        self.file, self.kind = file, kind
+        self.file, self.kind, self.name, self.failed, self.in_use = file, kind, name, False, True
         self.messages: list[str] = []
         cls = FMU2Slave if kind == "CS" else FMU2Model
         interface = file.md.coSimulation if kind == "CS" else file.md.modelExchange
@@ -162,33 +202,72 @@ class FmuInstance:
         # for loops in C (fatigue_opt.solvers.fmi_loops): the library's own FMI 2.0 functions
         self.address = {name: cast(getattr(self.fmu.dll, name), c_void_p).value for name in ADDRESSED}
         self.tolerance, self.stop_time, self.parameters = tolerance, stop_time, dict(parameters)
-        self._assignments = {}
+        self._assignments, self._buffers = {}, {}
         self.initialize()
+
+    def reopen(self, file: FmuFile, tolerance: float, stop_time: float | None, parameters: dict):
+        """Started again, as FmuFile.open would start a new instance."""
+        self.file, self.failed, self.in_use = file, False, True
+        self.messages.clear()
+        # another fmpy instance (a user's, a test harness's) may have taken the logger proxy since
+        self._callbacks.logger = _ROUTE_MESSAGE
+        addLoggerProxy(byref(self._callbacks))
+        self.tolerance, self.stop_time, self.parameters = tolerance, stop_time, dict(parameters)
+        try:
+            self.initialize()
+        except BaseException:
+            self.close()
+            raise
 
     def _call(self, call):
         try:
             return call()
         except FMICallException as exc:
+            self.failed = True
             detail = self.messages[-1] if self.messages else str(exc)
             raise FmuError(f"{self.file.path.name}: {detail}") from None
         except Exception as exc:  # fmpy raises plain exceptions for a failed instantiation
+            self.failed = True
             detail = self.messages[-1] if self.messages else str(exc)
             raise FmuError(f"{self.file.path.name}: {detail}") from None
 
     def initialize(self, parameters: dict | None = None):
         """(Re)start at t = 0 with the given parameter values."""
         params = self.parameters if parameters is None else parameters
-        raw, c = self._raw, self.c
         real_refs, real_names, int_refs, int_names = self._assignment(tuple(params))
+        self._start(real_refs, (c_double * len(real_names))(*[float(params[k]) for k in real_names]),
+                    int_refs, (c_int * len(int_names))(*[int(params[k]) for k in int_names]))
+
+    def initialize_values(self, layout: ParameterLayout, values: np.ndarray):
+        """initialize() with the parameter values as one float array in the layout's order."""
+        if layout.names not in self._buffers:
+            self._buffers[layout.names] = self._buffered(layout.names)
+        (real_refs, real, real_view, real_at), (int_refs, integer, int_view, int_at) = self._buffers[layout.names]
+        real_view[...] = values[real_at]
+        int_view[...] = values[int_at]  # truncated, as int() would
+        self._start(real_refs, real, int_refs, integer)
+
+    def _buffered(self, names: tuple[str, ...]):
+        """For the Real and the Integer parameters among `names`: their value references, a
+        buffer the FMU reads their values from, a numpy view of it, and their places in `names`."""
+        real_refs, real_names, int_refs, int_names = self._assignment(names)
+        at = {name: i for i, name in enumerate(names)}
+        out = []
+        for refs, kind, kind_names in ((real_refs, c_double, real_names), (int_refs, c_int, int_names)):
+            buffer = (kind * len(kind_names))()
+            view = np.ctypeslib.as_array(buffer) if kind_names else np.zeros(0)
+            out.append((refs, buffer, view, np.array([at[n] for n in kind_names], dtype=np.intp)))
+        return out
+
+    def _start(self, real_refs, real_values, int_refs, int_values):
+        raw, c = self._raw, self.c
         self.check(raw.reset(c), "fmi2Reset")
         self.check(raw.setup_experiment(c, self.tolerance is not None, self.tolerance or 0.0, 0.0,
                                         self.stop_time is not None, self.stop_time or 0.0), "fmi2SetupExperiment")
-        if real_names:
-            values = (c_double * len(real_names))(*[float(params[k]) for k in real_names])
-            self.check(raw.set_real(c, real_refs, len(real_names), values), "fmi2SetReal")
-        if int_names:
-            values = (c_int * len(int_names))(*[int(params[k]) for k in int_names])
-            self.check(raw.set_integer(c, int_refs, len(int_names), values), "fmi2SetInteger")
+        if len(real_refs):
+            self.check(raw.set_real(c, real_refs, len(real_refs), real_values), "fmi2SetReal")
+        if len(int_refs):
+            self.check(raw.set_integer(c, int_refs, len(int_refs), int_values), "fmi2SetInteger")
         self.check(raw.enter_initialization(c), "fmi2EnterInitializationMode")
         self.check(raw.exit_initialization(c), "fmi2ExitInitializationMode")
         if self.kind == "ME":
@@ -212,6 +291,7 @@ class FmuInstance:
 
     def check(self, status: int, function: str):
         if status > 1:
+            self.failed = True
             detail = self.messages[-1] if self.messages else f"{function} returned status {status}"
             raise FmuError(f"{self.file.path.name}: {detail}")
 
@@ -250,6 +330,25 @@ class FmuInstance:
         self.check(self._raw.set_time(self.c, t), "fmi2SetTime")
 
     def close(self):
+        """Kept for the next FmuFile.open of this FMU, kind and name (up to IDLE_PER_KEY of them),
+        unless an FMI call failed on it (the FMU may be unusable then): then freed."""
+        if not self.in_use:  # closed twice
+            return
+        self.in_use, freed = False, [self]
+        if not self.failed:
+            key = (self.file.directory, self.kind, self.name)
+            with _IDLE_LOCK:
+                idle = _IDLE.setdefault(key, [])
+                _IDLE.move_to_end(key)
+                if len(idle) < IDLE_PER_KEY:
+                    idle.append(self)
+                    freed = []
+                while len(_IDLE) > IDLE_KEYS:
+                    freed += _IDLE.popitem(last=False)[1]
+        for instance in freed:
+            instance._free()
+
+    def _free(self):
         try:
             self.fmu.fmi2FreeInstance(self.c)
         finally:

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from fatigue_opt import paths
+from fatigue_opt.fmu_driver import ParameterLayout
 from fatigue_opt.modelica import source_key
 from fatigue_opt.solvers import fmi_loops
 from fatigue_opt.solvers.fmi_loops import doubles, ints
@@ -69,7 +70,7 @@ class ModelDerivatives:
             sizes = np.array([v.value for v in sizes], dtype=np.longlong)
             self._functions[name] = (ctypes.cast(getattr(self._library, name), ctypes.c_void_p).value,
                                      sizes.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)))  # holds sizes
-        self._placements, self.groups = {}, 0
+        self._placements, self._layouts, self.groups = {}, {}, 0
         self._index = {name: i for i, name in enumerate(self.parameters)}
         self._defaults = np.array([float(self.defaults[name]) for name in self.parameters])
         self._origin = (np.zeros(1), np.zeros((1, len(self.states))), np.zeros((1, self.nr)))  # events' t, x, r
@@ -82,13 +83,17 @@ class ModelDerivatives:
         if status:
             raise FloatingPointError(f"the model's {name} failed (status {status})")
 
-    def parameter_values(self, assignment: dict) -> np.ndarray:
-        """The parameter vector p of an assignment of some parameters by name (defaults elsewhere;
-        names that are no parameter of the model are left out)."""
-        p, index = self._defaults.copy(), self._index
-        for name, value in assignment.items():
-            if name in index:
-                p[index[name]] = float(value)  # None or a text raises, as a value must be a number
+    def parameter_values(self, layout: ParameterLayout, values: np.ndarray) -> np.ndarray:
+        """The parameter vector p of some parameters' values in a layout's order (defaults
+        elsewhere; names that are no parameter of the model are left out)."""
+        if layout.names not in self._layouts:  # by the names: the model is shared by every train of it
+            index = self._index
+            ours = [(index[name], i) for i, name in enumerate(layout.names) if name in index]
+            self._layouts[layout.names] = (np.array([k for k, _ in ours], dtype=np.intp),
+                                           np.array([i for _, i in ours], dtype=np.intp))
+        into, taken = self._layouts[layout.names]
+        p = self._defaults.copy()
+        p[into] = values[taken]
         return p
 
     def events(self, p) -> tuple[np.ndarray, np.ndarray]:
@@ -196,9 +201,9 @@ class PulseAdjoint:
     entries of the pulse arrays: one compiled model whatever the count in use); `weights` is
     the objective on the FMU's states."""
 
-    def __init__(self, cs, model: str, states: list[str], weights: np.ndarray, selected: list[str], t_final: float,
-                 resolution: float, tracking=None):
-        self.cs, self.T, self.resolution = cs, float(t_final), resolution
+    def __init__(self, cs, layout: ParameterLayout, model: str, states: list[str], weights: np.ndarray,
+                 selected: list[str], t_final: float, resolution: float, tracking=None):
+        self.cs, self.layout, self.T, self.resolution = cs, layout, float(t_final), resolution
         # a tracking term (problems.Tracking): its window and breakpoints are panel edges (the
         # running reward is smooth between them); its state's index in x
         self.tracking = tracking
@@ -219,27 +224,27 @@ class PulseAdjoint:
         self.longest = self.T / 8  # longest panel, shortened to PANEL_STIFFNESS / rho as rho is seen
         self._widths_for = (None, None, None)
 
-    def gradients(self, parameters: dict, columns: np.ndarray) -> tuple[float, np.ndarray]:
+    def gradients(self, train: np.ndarray, columns: np.ndarray) -> tuple[float, np.ndarray]:
         """J and dJ/dp for the selected parameters of index `columns`, of the train set by
-        `parameters` (the FMU's parameter assignment, as PulseShooting passes to initialize)."""
+        `train` (the FMU's parameter values in the layout's order, PulseShooting._train)."""
         model = self.model
-        p = model.parameter_values(parameters)
+        p = model.parameter_values(self.layout, train)
         tau, dtau = model.events(p)
         inside = np.flatnonzero(self._inside(tau))
         edges = self._edges(tau[inside])
         for _ in range(4):
-            self.cs.initialize(parameters)
+            self.cs.initialize_values(self.layout, train)
             value, gradient, rho = self._run(p, tau, dtau[:, columns], inside, edges, columns)
             if self.longest * rho <= PANEL_STIFFNESS * (1 + 1e-9):
                 break
             self.longest = PANEL_STIFFNESS / rho
         return value, gradient
 
-    def value(self, parameters: dict) -> float:
+    def value(self, train: np.ndarray) -> float:
         """J alone (the same panels and quadrature as gradients(), no costate)."""
-        p = self.model.parameter_values(parameters)
+        p = self.model.parameter_values(self.layout, train)
         tau = self.model.events(p)[0]
-        self.cs.initialize(parameters)
+        self.cs.initialize_values(self.layout, train)
         return self._run(p, tau, None, None, self._edges(tau[self._inside(tau)]), None)[0]
 
     def _inside(self, tau: np.ndarray) -> np.ndarray:
@@ -340,8 +345,8 @@ def train_adjoint(shooting) -> PulseAdjoint:
     problem, pulse = shooting.problem, shooting.pulse
     slots = range(pulse.capacity)
     selected = [pulse.time(i) for i in slots] + [q.element(i) for q in shooting.quantities for i in slots]
-    return PulseAdjoint(shooting.cs, problem.model, shooting.states, shooting.weights, selected, problem.t_final,
-                        STEP_RESOLUTION * max(1.0, problem.t_final), problem.tracking)
+    return PulseAdjoint(shooting.cs, shooting.layout, problem.model, shooting.states, shooting.weights, selected,
+                        problem.t_final, STEP_RESOLUTION * max(1.0, problem.t_final), problem.tracking)
 
 
 class TrainGradient:

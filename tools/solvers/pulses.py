@@ -24,7 +24,7 @@ import threading
 import numpy as np
 from scipy.optimize import minimize
 
-from fatigue_opt.fmu_driver import FmuError, FmuFile
+from fatigue_opt.fmu_driver import FmuError, FmuFile, ParameterLayout
 from fatigue_opt.modelica import declaration
 from fatigue_opt.problems import GAP_TOLERANCE, PulseProblem
 from fatigue_opt.progress import Monitor
@@ -88,7 +88,14 @@ class PulseShooting:
         base = {**problem.parameters, self.pulse.count: self.n, **unused}
         # at the default tolerance 1e-10 the differences agree with those at 1e-13 to 1e-7
         self.cs = fmu.open("CS", problem.solver.tolerance, problem.t_final, base, name="pulses")
-        self.base = base
+        # a train is the base with pulse i < n's time and quantities set, as one array (_train)
+        times = [self.pulse.time(i) for i in range(self.n)]
+        elements = {q.name: [q.element(i) for i in range(self.n)] for q in self.quantities}
+        self.layout = ParameterLayout({**base, **dict.fromkeys(times), **dict.fromkeys(sum(elements.values(), []))})
+        at = {name: i for i, name in enumerate(self.layout.names)}
+        self._base_values = np.array([float(base.get(name, 0.0)) for name in self.layout.names])
+        self._time_at = np.array([at[name] for name in times], dtype=np.intp)
+        self._quantity_at = {q: np.array([at[name] for name in names], dtype=np.intp) for q, names in elements.items()}
         self.state_refs = self.cs.refs(self.states)
         self.time_refs = [self.cs.refs([self.pulse.time(i)]) for i in range(self.n)]
         self.quantity_refs = {q.name: [self.cs.refs([q.element(i)]) for i in range(self.n)] for q in self.quantities}
@@ -107,15 +114,17 @@ class PulseShooting:
         order, times = in_time_order(times, np.zeros(len(times)))[:2]
         return order, times, {k: np.asarray(v, float)[order] for k, v in values.items()}
 
-    def _train(self, times, values: dict) -> dict:
-        train = {**self.base, **{self.pulse.time(i): float(t) for i, t in enumerate(times)}}
-        for q in self.quantities:
-            train.update({q.element(i): float(v) for i, v in enumerate(values[q.name])})
+    def _train(self, times, values: dict) -> np.ndarray:
+        """The FMU's parameter values of a train (in time order), in self.layout's order."""
+        train = self._base_values.copy()
+        train[self._time_at] = times
+        for name, at in self._quantity_at.items():
+            train[at] = values[name]
         return train
 
     def final_state(self, times, amplitudes=None, others: dict | None = None) -> np.ndarray:
         _, times, values = self._ordered(times, self.values(amplitudes, others))
-        self.cs.initialize(self._train(times, values))
+        self.cs.initialize_values(self.layout, self._train(times, values))
         self.cs.step(0.0, self.problem.t_final)
         self.evaluations += 1
         return self.cs.get_real(self.state_refs).copy()
@@ -154,7 +163,7 @@ class PulseShooting:
         cs, T = self.cs, self.problem.t_final
         order, times, values = self._ordered(times, self.values(None, values))
         resolution = STEP_RESOLUTION * max(1.0, T)
-        cs.initialize(self._train(times, values))
+        cs.initialize_values(self.layout, self._train(times, values))
         checkpoints, t = [], 0.0
         for i in range(self.n):
             # just before pulse i (and before t_i - h): nothing earlier depends on it
@@ -244,7 +253,7 @@ class PulseShooting:
         """Outputs on a fine grid with every pulse time and a point just before each pulse."""
         cs, T = self.cs, self.problem.t_final
         _, times, values = self._ordered(times, self.values(amplitudes, others))
-        cs.initialize(self._train(times, values))
+        cs.initialize_values(self.layout, self._train(times, values))
         names = trajectory_names(self.problem.model)
         refs = cs.refs(names)
         grid = sample_times(times, T, samples)
