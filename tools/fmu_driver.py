@@ -145,9 +145,10 @@ class FmuFile:
         order before (its fmi2Reset and the parameters make it as a new one), else a new one."""
         with _IDLE_LOCK:
             idle = _IDLE.get((self.directory, kind, name))
-            instance = idle.pop() if idle else None
-        if instance is None:
+            closed = idle.pop() if idle else None
+        if closed is None:
             return FmuInstance(self, kind, tolerance, stop_time, parameters or {}, name)
+        instance = closed.handed_over()
         instance.reopen(self, tolerance, stop_time, parameters or {})
         return instance
 
@@ -205,6 +206,16 @@ class FmuInstance:
         self._assignments, self._buffers = {}, {}
         self.initialize()
 
+    def handed_over(self) -> "FmuInstance":
+        """A new FmuInstance object that owns this closed one's FMU instance; this object is left
+        empty, so that a stale reference fails loudly and its close does nothing (it cannot give
+        the new owner's instance to a third)."""
+        new = object.__new__(FmuInstance)
+        new.__dict__.update(self.__dict__)
+        self.__dict__.clear()
+        self.in_use = False
+        return new
+
     def reopen(self, file: FmuFile, tolerance: float, stop_time: float | None, parameters: dict):
         """Started again, as FmuFile.open would start a new instance."""
         self.file, self.failed, self.in_use = file, False, True
@@ -242,9 +253,9 @@ class FmuInstance:
         """initialize() with the parameter values as one float array in the layout's order."""
         if layout.names not in self._buffers:
             self._buffers[layout.names] = self._buffered(layout.names)
-        (real_refs, real, real_view, real_at), (int_refs, integer, int_view, int_at) = self._buffers[layout.names]
+        (real_refs, real, real_view, real_at), (int_refs, integer, _, int_at) = self._buffers[layout.names]
         real_view[...] = values[real_at]
-        int_view[...] = values[int_at]  # truncated, as int() would
+        integer[:] = [int(v) for v in values[int_at]]  # as initialize() converts them (a count)
         self._start(real_refs, real, int_refs, integer)
 
     def _buffered(self, names: tuple[str, ...]):
@@ -332,12 +343,13 @@ class FmuInstance:
     def close(self):
         """Kept for the next FmuFile.open of this FMU, kind and name (up to IDLE_PER_KEY of them),
         unless an FMI call failed on it (the FMU may be unusable then): then freed."""
-        if not self.in_use:  # closed twice
-            return
-        self.in_use, freed = False, [self]
-        if not self.failed:
-            key = (self.file.directory, self.kind, self.name)
-            with _IDLE_LOCK:
+        freed = [self]
+        with _IDLE_LOCK:  # two threads closing one instance: one of them closes it
+            if not self.in_use:  # closed before, or handed over to another open since
+                return
+            self.in_use = False
+            if not self.failed:
+                key = (self.file.directory, self.kind, self.name)
                 idle = _IDLE.setdefault(key, [])
                 _IDLE.move_to_end(key)
                 if len(idle) < IDLE_PER_KEY:
