@@ -253,22 +253,21 @@ class FmuInstance:
         """initialize() with the parameter values as one float array in the layout's order."""
         if layout.names not in self._buffers:
             self._buffers[layout.names] = self._buffered(layout.names)
-        (real_refs, real, real_view, real_at), (int_refs, integer, _, int_at) = self._buffers[layout.names]
+        real_refs, real, real_view, real_at, int_refs, integer, int_at = self._buffers[layout.names]
         real_view[...] = values[real_at]
         integer[:] = [int(v) for v in values[int_at]]  # as initialize() converts them (a count)
         self._start(real_refs, real, int_refs, integer)
 
     def _buffered(self, names: tuple[str, ...]):
-        """For the Real and the Integer parameters among `names`: their value references, a
-        buffer the FMU reads their values from, a numpy view of it, and their places in `names`."""
+        """For the Real and then the Integer parameters among `names`: their value references, a
+        buffer the FMU reads their values from (for the Reals with a numpy view of it) and their
+        places in `names`."""
         real_refs, real_names, int_refs, int_names = self._assignment(names)
         at = {name: i for i, name in enumerate(names)}
-        out = []
-        for refs, kind, kind_names in ((real_refs, c_double, real_names), (int_refs, c_int, int_names)):
-            buffer = (kind * len(kind_names))()
-            view = np.ctypeslib.as_array(buffer) if kind_names else np.zeros(0)
-            out.append((refs, buffer, view, np.array([at[n] for n in kind_names], dtype=np.intp)))
-        return out
+        real = (c_double * len(real_names))()
+        return (real_refs, real, np.ctypeslib.as_array(real) if real_names else np.zeros(0),
+                np.array([at[n] for n in real_names], dtype=np.intp),
+                int_refs, (c_int * len(int_names))(), np.array([at[n] for n in int_names], dtype=np.intp))
 
     def _start(self, real_refs, real_values, int_refs, int_values):
         raw, c = self._raw, self.c
