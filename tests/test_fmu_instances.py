@@ -47,8 +47,9 @@ def test_an_instance_an_fmi_call_failed_on_is_freed_not_reused(ding):
     with pytest.raises(FmuError, match="DoStep: the step starts at t = 1"):
         broken.step(1.0, 0.1)
     broken.close()
+    assert all(kept is not broken for kept in fmu_driver._IDLE.get((ding.directory, "CS", "failing"), []))
     other = ding.open("CS", 1e-10, T, {}, name="failing")
-    assert other is not broken and other.messages == []
+    assert other.messages == []
     other.close()
 
 
