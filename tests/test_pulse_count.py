@@ -144,3 +144,86 @@ def test_a_cancelled_enumeration_is_refused_not_an_error(fmu_dir):
     certificate = certify_result(solution_to_dict(solution), fmu_dir)
     failed = [c["name"] for c in certificate["conditions"] if c["verdict"] == "fails"]
     assert certificate["verdict"] == "fails" and "pulse count the best of the counts solved" in failed, failed
+
+
+def _without_certificate(data: dict) -> dict:
+    tampered = copy.deepcopy(data)
+    tampered.pop("certificate", None)
+    return tampered
+
+
+def _failing(certificate: dict) -> list[str]:
+    return [c["name"] for c in certificate["conditions"] if c["verdict"] == "fails"]
+
+
+def test_every_count_s_train_is_checked_on_an_honest_record(solved):
+    _, _, data = solved
+    conditions = {c["name"]: c for c in data["certificate"]["conditions"]}
+    assert conditions["every count solved"]["verdict"] == "holds"
+    assert conditions["the other counts' trains feasible and stationary"]["verdict"] == "holds"
+    assert all(len(r["pulses"]["times"]) == r["count"] for r in data["solver"]["counts"])
+
+
+@pytest.fixture(scope="module")
+def graft(solved, fmu_dir):
+    """An outside review's forgery: the optimum at 5 pulses (worse than the best count) stored
+    under the whole problem, with the honest record of the other counts."""
+    problem, _, data = solved
+    at_five = dataclasses.replace(problem, count=5, counts=(5, 5))
+    _, five = api.solve_and_certify(at_five, fmu_dir, certify=False)
+    assert five["objective"] < data["objective"] - 1.0
+    forged = _without_certificate(five)
+    forged["problem"] = copy.deepcopy(data["problem"])
+    forged["problem"]["pulses"]["count"] = 5
+    forged["solver"]["counts"] = copy.deepcopy(data["solver"]["counts"])
+    next(r for r in forged["solver"]["counts"] if r["count"] == 5)["objective"] = five["objective"]
+    return forged
+
+
+def test_other_counts_marked_failed_are_not_a_pass(graft, fmu_dir):
+    forged = copy.deepcopy(graft)
+    for row in forged["solver"]["counts"]:
+        if row["count"] != 5:
+            row["status"] = "failed"
+    certificate = certify_result(forged, fmu_dir)
+    assert certificate["verdict"] == "fails" and _failing(certificate) == ["every count solved"], _failing(certificate)
+
+
+def test_other_counts_with_lowered_objectives_are_refused(graft, fmu_dir):
+    forged = copy.deepcopy(graft)
+    for row in forged["solver"]["counts"]:
+        if row["count"] != 5:
+            row["objective"] = min(row["objective"], forged["objective"] - 1.0)
+    certificate = certify_result(forged, fmu_dir)
+    assert certificate["verdict"] == "fails" and "pulse count the best of the counts solved" in _failing(certificate)
+
+
+def test_the_graft_as_it_stands_is_refused(graft, fmu_dir):
+    certificate = certify_result(graft, fmu_dir)
+    assert certificate["verdict"] == "fails" and _failing(certificate) == ["pulse count the best of the counts solved"]
+
+
+def test_another_count_s_train_that_is_not_stationary_is_refused(solved, fmu_dir):
+    """A worse train stored, with its own J, for the best count's neighbour: its J is honest
+    and below the chosen one's, but it is no optimum at its count."""
+    problem, _, data = solved
+    tampered = _without_certificate(data)
+    row = next(r for r in tampered["solver"]["counts"] if r["count"] == data["problem"]["pulses"]["count"] - 1)
+    at_m = dataclasses.replace(problem, count=row["count"])
+    even = at_m.start_times()
+    _, evaluated = api.solve_and_certify(at_m, fmu_dir, certify=False, strategy=(even, [1.0] * row["count"]))
+    row["pulses"] = {"times": even, "amplitudes": [1.0] * row["count"]}
+    row["objective"] = evaluated["objective"]
+    assert row["objective"] < data["objective"]
+    certificate = certify_result(tampered, fmu_dir)
+    assert _failing(certificate) == ["the other counts' trains feasible and stationary"], _failing(certificate)
+
+
+def test_a_row_without_its_train_is_not_certified(solved, fmu_dir):
+    from fatigue_opt.certify.conditions import CertificateError
+
+    _, _, data = solved
+    tampered = _without_certificate(data)
+    del next(r for r in tampered["solver"]["counts"] if r["count"] == 2)["pulses"]
+    with pytest.raises(CertificateError, match=r"solver.counts, count 2: a pulse result needs pulses.times"):
+        certify_result(tampered, fmu_dir)

@@ -67,7 +67,8 @@ def _certify(sm, problem, data: dict, fmu_dir: Path | None, source: str) -> dict
     certificate["verdict"] = verdict(conditions)
     certificate["conditions"] = conditions
     if certificate["objective"] is not None:
-        published = kind.published(problem, certificate["objective"], certificate["verdict"], data["status"])
+        published = kind.published(problem, certificate["objective"], certificate["verdict"], data["status"],
+                                   strategy)
         if published:
             certificate["published"] = published
     return certificate

@@ -7,7 +7,7 @@ import casadi as ca
 import numpy as np
 
 from fatigue_opt.problems import EffortProblem
-from fatigue_opt.studies.published import THESIS_TABLE, THESIS_WEIGHTS, thesis_metrics
+from fatigue_opt.studies.published import THESIS_TABLE, THESIS_WEIGHTS, of_thesis_problem, thesis_metrics
 from fatigue_opt.certify.conditions import CertificateError, condition
 from fatigue_opt.certify.feasibility import BOUND_TOLERANCE, control_named
 from fatigue_opt.certify.symbolic import Integrators, SymbolicModel, parameter_values, segment_params
@@ -157,8 +157,12 @@ def _pointwise(problem: EffortProblem, u: np.ndarray, dH: np.ndarray) -> float:
 
 
 def published_effort(problem: EffortProblem, J: float, verdict_: str) -> dict | None:
+    """A thesis row's metrics against the certified optimum: only on the thesis' problem (its
+    model and parameters over T = 30 s, with the row's weights), whose metrics they are. Any
+    effort of this problem is one of the thesis' (unbounded B, any profile), so a certified J
+    above the row's bound shows the row is not the thesis problem's optimum."""
     name = problem.published
-    if name not in THESIS_TABLE or name not in THESIS_WEIGHTS:
+    if name not in THESIS_TABLE or name not in THESIS_WEIGHTS or not of_thesis_problem(problem):
         return None
     wa, wf, wb = THESIS_WEIGHTS[name]
     if (problem.weights["MA"], problem.weights["MF"], problem.weights["B2"]) != (wa, wf, wb) or \

@@ -14,7 +14,7 @@ import numpy as np
 from fatigue_opt.kinds.pulses import quantity_display
 from fatigue_opt.modelica import declaration
 from fatigue_opt.problems import PulseProblem
-from fatigue_opt.studies.published import BAKIR_BEST
+from fatigue_opt.studies.published import BAKIR_BEST, of_bakir_problem
 from fatigue_opt.certify.conditions import condition
 from fatigue_opt.certify.symbolic import Integrators, SymbolicModel, parameter_values, segment_params
 
@@ -220,9 +220,13 @@ def _bound_condition(problem: PulseProblem, quantity, values: np.ndarray, gradie
                      float(np.max(residual)) * span / max(1.0, abs(J)), PULSE_TOLERANCE, "relative")
 
 
-def published_pulses(problem: PulseProblem, J: float, verdict_: str, status: str) -> dict | None:
-    if not (problem.published == "bakir" and problem.weights == {"F": 1.0} and problem.count == 8
-            and "times" in problem.optimize and status != "evaluated"):
+def published_pulses(problem: PulseProblem, J: float, verdict_: str, status: str, train) -> dict | None:
+    """Bakir et al.'s best published F(T) against a certified optimum over the pulse times, where
+    the certified train is one of their problem's (studies.published.of_bakir_problem): beating
+    it then shows the published train is not that problem's optimum. Another T, parameter or
+    count, or amplitudes below 1, is another problem, of which the number says nothing."""
+    if not (problem.published == "bakir" and "times" in problem.optimize and status != "evaluated"
+            and of_bakir_problem(problem, *train)):
         return None
     return {"strategy": "Bakir et al., best published train (Bocop)", "F_published": BAKIR_BEST,
             "F_certified": J, "could_be_optimal": not (verdict_ == "holds" and J > BAKIR_BEST + 0.05),

@@ -9,7 +9,7 @@ Each module offers the same steps, which the rest of the code calls through kind
 - feasibility(sm, problem, data, source) -> (conditions, strategy): the domain and constraints
 - optimality(sm, problem, data, strategy, fmu_path, source) -> (conditions, details): the
   replay and the necessary conditions of the certificate
-- published(problem, J, verdict, status) -> dict | None: a published claim to compare with
+- published(problem, J, verdict, status, strategy) -> dict | None: a published claim to compare with
 - draw(fig, runs, baseline) and read(data, baseline): the report's figure and its reading
 - problem_rows(data) -> rows of the report's problem table
 - table_rows(data, baseline) -> (label, value, baseline value, unit) of the window's table

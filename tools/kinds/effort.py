@@ -88,7 +88,7 @@ def optimality(sm, problem, data: dict, u, fmu_path, source: str):
     return conditions + optimality_conditions, details
 
 
-def published(problem, J: float, verdict: str, status: str):
+def published(problem, J: float, verdict: str, status: str, strategy):
     from fatigue_opt.certify.effort import published_effort
 
     return published_effort(problem, J, verdict)

@@ -97,48 +97,73 @@ def optimality(sm, problem, data: dict, train, fmu_path, source: str):
     conditions = replay_pulses(sm, problem, data, times, quantities, source)
     optimality_conditions, details = pulse_conditions(sm, problem, times, quantities, fmu_path)
     if problem.counts:
-        conditions.append(count_condition(problem, data, source))
+        conditions += count_conditions(sm, problem, data, fmu_path, source)
     return conditions + optimality_conditions, details
 
 
-def count_condition(problem, data: dict, source: str) -> dict:
-    """A pulse-count cost: the result's count is the best of the counts its record says were
-    solved (solver.counts, every count of problem.counts once), and its row is its objective.
-    The other counts' optima are the solver's claim, each as good as its multi-start: only the
-    chosen count's necessary conditions are checked."""
-    from fatigue_opt.certify.conditions import CertificateError, condition
-    from fatigue_opt.certify.replay import agreement_tolerance
+def count_conditions(sm, problem, data: dict, fmu_path, source: str) -> list[dict]:
+    """A pulse-count cost: every count of problem.counts solved once (solver.counts), each row's
+    train checked as the chosen train is (feasible, its J replayed, the necessary conditions),
+    and the result's count the best of them. What no certificate can check is that each count's
+    train is the best at its count rather than a worse stationary one: that is its multi-start's."""
+    import dataclasses
 
+    from fatigue_opt.certify.conditions import CertificateError, condition
+    from fatigue_opt.certify.pulses import pulse_conditions
+    from fatigue_opt.certify.replay import agreement_tolerance
+    from fatigue_opt.results import ResultError
+
+    name = "pulse count the best of the counts solved"
     rows = data["solver"].get("counts")
     low, high = problem.counts
     if rows is None and data["status"] == "evaluated":  # a given train at the problem's count: no choice made
-        return condition("pulse count the best of the counts solved", f"not run: the train of {problem.count} pulses "
-                         "was given, not chosen among counts", 0.0, 0.0, info=True)
+        return [condition(name, f"not run: the train of {problem.count} pulses was given, not chosen among counts",
+                          0.0, 0.0, info=True)]
     complete = isinstance(rows, list) and all(isinstance(r, dict) for r in rows) and \
         sorted(r.get("count") for r in rows if isinstance(r.get("count"), int)) == list(range(low, high + 1))
     if not complete and data["status"] == "cancelled":  # stopped before every count was solved
-        return condition("pulse count the best of the counts solved", "the solve was cancelled before every count "
-                         f"of {low}..{high} was solved", 1.0, 0.0, "relative")
+        return [condition(name, f"the solve was cancelled before every count of {low}..{high} was solved", 1.0, 0.0,
+                          "relative")]
     if not complete:
         raise CertificateError(f"{source}: solver.counts: expected one row per count {low}..{high} of "
                                "[objective_pulses.pulse_count]")
     values = {r["count"]: r.get("objective") for r in rows}
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values.values()):
         raise CertificateError(f"{source}: solver.counts: expected a finite objective per count")
+    unsolved, failing, replayed = [], [], {problem.count: data["objective"]}
+    for row in rows:
+        m = row["count"]
+        if row.get("status") == "failed":
+            unsolved.append(m)
+        elif m != problem.count:
+            at_m, where = dataclasses.replace(problem, count=m), f"{source}: solver.counts, count {m}"
+            try:
+                check_result(row, at_m, where)
+            except ResultError as exc:
+                raise CertificateError(f"{exc} (each row holds its count's train, as the solver writes it)") from None
+            checks, train = feasibility(sm, at_m, row, where)
+            optimality_checks, details = pulse_conditions(sm, at_m, *train, fmu_path)
+            failing += [f"{m}: {c['name']}" for c in checks + optimality_checks if c["verdict"] == "fails"]
+            replayed[m] = details["objective"]
     J = data["objective"]
     scale = max(1.0, abs(J))
-    solved = [values[r["count"]] for r in rows if r.get("status") != "failed"] or [values[problem.count]]
-    residual = max(abs(values[problem.count] - J), max(solved) - J, 0.0) / scale
-    return condition("pulse count the best of the counts solved",
-                     f"n = {problem.count} of {low}..{high}: max(|J(n) in solver.counts - J|, max_m J(m) - J) / "
-                     "max(1, |J|) (each J(m) the optimum found at m pulses, cost included; counts whose every start "
-                     "failed left out)", residual, agreement_tolerance(problem), "relative")
+    residual = max(max(abs(values[m] - v) for m, v in replayed.items()), max(replayed.values()) - J, 0.0) / scale
+    return [
+        condition(name, f"n = {problem.count} of {low}..{high}: max(|J(m) in solver.counts - J(m) of its train "
+                  "recomputed|, max_m J(m) - J) / max(1, |J|) (cost included; counts whose every start failed left "
+                  "out)", residual, agreement_tolerance(problem), "relative"),
+        condition("every count solved", f"counts of {low}..{high} whose every start failed"
+                  + (f": {', '.join(map(str, unsolved))}" if unsolved else ": none"), len(unsolved), 0.0, "counts"),
+        condition("the other counts' trains feasible and stationary", "conditions the train of another count fails "
+                  "(the constraints and the necessary conditions, as for the chosen train)"
+                  + (f": {'; '.join(failing)}" if failing else ": none"), len(failing), 0.0, "conditions"),
+    ]
 
 
-def published(problem, J: float, verdict: str, status: str):
+def published(problem, J: float, verdict: str, status: str, train):
     from fatigue_opt.certify.pulses import published_pulses
 
-    return published_pulses(problem, J, verdict, status)
+    return published_pulses(problem, J, verdict, status, train)
 
 
 def draw(fig, runs, baseline=None):

@@ -309,8 +309,8 @@ def solve_counts(problem: PulseProblem, fmu_path, monitor: Monitor | None = None
     """The outer enumeration of a pulse-count cost: the problem solved at each count n in
     problem.counts (its multi-start, from the even train), J(n) = (the objective at n) -
     pulse_cost * n; the solution of the best n, whose solver record lists every count's J and
-    final weighted states (solver.counts). Each count's optimum is as good as its multi-start:
-    the certificate checks the chosen count's necessary conditions, not the other counts."""
+    final weighted states and its train (solver.counts). Each count's optimum is as good as its
+    multi-start; the certificate checks every count's train (its J and necessary conditions)."""
     import dataclasses
 
     monitor = monitor or Monitor()
@@ -322,9 +322,11 @@ def solve_counts(problem: PulseProblem, fmu_path, monitor: Monitor | None = None
         solutions.append(run(PulseSteps(), dataclasses.replace(problem, count=n), fmu_path, monitor))
     finished = [s for s in solutions if s.status != "failed"] or solutions
     best = max(finished, key=lambda s: s.objective)
+    # each count's train, which the certificate checks as it checks the chosen one's
     table = [{"count": s.problem.count, "objective": s.objective, "status": s.status,
               "pulse_cost": s.problem.count_cost(),
-              **{name: s.final_state[name] for name in problem.weights if name in s.final_state}}
+              **{name: s.final_state[name] for name in problem.weights if name in s.final_state},
+              **({"pulses": {name: list(map(float, v)) for name, v in s.pulses.items()}} if s.pulses else {})}
              for s in solutions]
     wall = sum(s.solver.get("wall_time", 0.0) for s in solutions)
     best.solver = {**best.solver, "counts": table, "wall_time": wall,

@@ -41,6 +41,13 @@ def thesis_metrics(name: str) -> dict[str, float]:
     return dict(zip(METRIC_KEYS, values[:6]))
 
 
+def of_thesis_problem(problem) -> bool:
+    """The thesis' model and parameters over T = 30 s (j1.toml's), on which its metrics were
+    measured; any effort of such a problem is one of the thesis' (B unbounded there)."""
+    seed = _seed("j1.toml")
+    return all(getattr(problem, name) == getattr(seed, name) for name in ("model", "parameters", "t_final"))
+
+
 # Bakir et al.: pulse trains (s) and their published F(T) (N); eta_i = 1
 BAKIR_TRAINS = {
     "initial": ([0.0, 0.050, 0.100, 0.150, 0.200, 0.300, 0.350, 0.380], None, "Table 1, starting train"),
@@ -56,3 +63,30 @@ BAKIR_BEST = 339.3  # N, Bocop: the best published F(T)
 BAKIR_MATLAB_BEST = 315.6  # N, fmincon active set, as quoted in section 1.2.2
 # Table 2, necessary conditions Theta_i at the indirect solution, i = 2..8
 BAKIR_THETA = (-0.11, -5.45, -62.9, -725, -1779, -26550, -76763)
+
+
+def of_bakir_problem(problem, times, quantities: dict) -> bool:
+    """A train of Bakir et al.'s problem (bakir_times.toml): its model and parameters, T, 8 pulses,
+    F(T) alone, and the train's amplitudes 1 and gaps of at least 10 ms (to T too), whatever
+    the problem optimized."""
+    import numpy as np
+
+    from fatigue_opt.certify.feasibility import TIME_TOLERANCE
+    from fatigue_opt.modelica import declaration
+
+    seed = _seed("bakir_times.toml")
+    if not all(getattr(problem, name) == getattr(seed, name) for name in
+               ("model", "parameters", "t_final", "count", "weights", "tracking", "charge", "pulse_cost", "counts")):
+        return False
+    times = np.asarray(times, float)
+    gaps = np.diff(np.append(times, seed.t_final))
+    return bool(abs(times[0]) <= TIME_TOLERANCE and gaps.min() >= seed.min_interval - TIME_TOLERANCE) and all(
+        np.array_equal(np.asarray(quantities[name], float), seed.start_values(quantity))
+        for name, quantity in declaration(seed.model).pulse.quantities.items())
+
+
+def _seed(file: str):
+    from fatigue_opt import paths
+    from fatigue_opt.problems import load_problem
+
+    return load_problem(paths.PROBLEMS / file)
