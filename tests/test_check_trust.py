@@ -134,6 +134,7 @@ def scale(column: str, factor: float):
     (lambda d: d["solver"].update(fmu_sha256="0" * 64), "FMU is a build of this project"),
     (lambda d: d.update(status="failed"), "the solve finished"),
     (lambda d: d.update(status="max_iterations"), "the solve finished"),
+    (lambda d: d["units"].update(MA="N"), "units as the model declares them"),
 ])
 def test_tampered_effort_results_fail(j1, tmp_path, fmu_dir, capsys, damage, condition):
     data = copy.deepcopy(j1)
@@ -147,6 +148,8 @@ def test_tampered_effort_results_fail(j1, tmp_path, fmu_dir, capsys, damage, con
     (scale("Es", 1.01), "trajectory reproduced"),
     (lambda d: d["final_state"].update(A=d["final_state"]["A"] + 1.0), "final state reproduced"),
     (lambda d: d.update(objective=d["objective"] + 0.01), "objective reproduced"),
+    (lambda d: d["units"].update(F="kN"), "units as the model declares them"),  # an outside review's
+    (lambda d: d["units"].update(time="ms"), "units as the model declares them"),
 ])
 def test_tampered_pulse_results_fail(bakir_times, tmp_path, fmu_dir, capsys, damage, condition):
     data = copy.deepcopy(bakir_times)

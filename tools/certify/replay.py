@@ -160,6 +160,19 @@ def _compare_numbers(stored, recomputed, where: str, source: str) -> list[tuple[
     return [(_relative(stored, recomputed), where)]
 
 
+def compare_units(problem, data: dict) -> dict:
+    """The stored units (result.json units, the CSV's and the tables' headers) as the Modelica
+    source declares them: a number in the wrong unit is a wrong number."""
+    from fatigue_opt.modelica import declaration
+
+    model = declaration(problem.model)
+    units = data.get("units") or {}
+    wrong = [f"{name} [{unit}], declared [{'s' if name == 'time' else model.unit(name)}]"
+             for name, unit in units.items() if unit != ("s" if name == "time" else model.unit(name))]
+    return condition("units as the model declares them", "stored units that differ from the Modelica declarations"
+                     + (f": {'; '.join(wrong[:5])}" if wrong else ": none"), len(wrong), 0.0, "units")
+
+
 def _with_stored_ratios(replayed: dict, stored) -> dict:
     """a, b, c as replayed; their ratios from the stored a, b, c (themselves compared with the
     replay): a ratio by b = 0 is ill-conditioned (the FMU gives b = 0 exactly with F = 0, CVODES
@@ -183,7 +196,7 @@ def replay_effort(sm: SymbolicModel, problem: EffortProblem, data: dict, u: np.n
     J = float(effort_weights(sm, problem) @ final)
     conditions = [compare_objective(J, data["objective"], tolerance),
                   compare_final_state(sm, final, data["final_state"], tolerance, source),
-                  compare_trajectory(samples, data["trajectory"], tolerance)]
+                  compare_trajectory(samples, data["trajectory"], tolerance), compare_units(problem, data)]
     from fatigue_opt.solvers.effort import thesis_form
 
     if "metrics" in data and not thesis_form(problem):
@@ -214,4 +227,4 @@ def replay_pulses(sm: SymbolicModel, problem: PulseProblem, data: dict, times, q
     J = float(np.array([problem.weights.get(s, 0.0) for s in sm.states]) @ final) + train.running_integral() + problem.charge_term(quantities)[0]
     return [compare_objective(J, data["objective"], tolerance),
             compare_final_state(sm, final, data["final_state"], tolerance, source),
-            compare_trajectory(samples, data["trajectory"], tolerance)]
+            compare_trajectory(samples, data["trajectory"], tolerance), compare_units(problem, data)]
