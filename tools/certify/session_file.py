@@ -8,9 +8,12 @@ state handed to the next train is the recomputed one. Against that chain:
   what its pulses give from there; its pulse times are the problem's grid;
 - the task: every train meets it, or the file says it was out of reach and full amplitudes
   miss it from the recomputed state;
+- the look-ahead: the window that chose each train has as many trains as the problem prescribes
+  (problem.ahead of the trains left; one for a train out of reach, where no window is solved);
 - optimality: the window that chose each train is certified again (certify_window: KKT on the
   adjoint path) from the recomputed state;
-- the baselines: the clinician's trains (amplitude 1) replayed the same way;
+- the baselines: the clinician's trains (amplitude 1), one per train of the problem (a baseline
+  is stored only once it has run the whole session), replayed the same way;
 - the summary: recomputed from the trains.
 Each failing condition names the first train and the quantity that differs."""
 from __future__ import annotations
@@ -51,9 +54,13 @@ def saved_problem(data: dict, source: str) -> SessionProblem:
         values.update(times=tuple(float(t) for t in stored["times"]), window=tuple(stored["window"]),
                       optimize=tuple(stored["optimize"]), solver=SolverOptions(**stored["solver"]))
         problem = SessionProblem(**values, source=source)
-        if not (problem.rest >= MIN_REST and problem.count >= 1 and 0 <= problem.window[0] < problem.window[1]):
+        counts = (problem.trains, problem.trains_ahead)  # the baselines and windows are held to them
+        if not (problem.rest >= MIN_REST and problem.count >= 1 and 0 <= problem.window[0] < problem.window[1]
+                and all(isinstance(n, int) and not isinstance(n, bool) for n in counts)
+                and problem.trains >= 1 and problem.trains_ahead >= 0):
             raise ValueError(f"rest {problem.rest} s (at least {MIN_REST} s), {problem.count} pulses, "
-                             f"window {problem.window}")
+                             f"window {problem.window}, trains {problem.trains!r} (an integer >= 1), "
+                             f"trains_ahead {problem.trains_ahead!r} (an integer >= 0)")
     except (TypeError, ValueError, KeyError) as exc:
         raise CertificateError(f"{source}: problem: not a session problem ({str(exc)[:200]})") from None
     return problem
@@ -175,6 +182,31 @@ def _task(sm, problem, trains: list, chain: list) -> list[dict]:
                       "relative")]
 
 
+def _look_ahead(sm, problem, trains: list, chain: list) -> dict:
+    """Each train's window against the problem's look-ahead (a file relabelled to another
+    trains_ahead, its fingerprint recomputed, has certifiable windows of the old one); a train
+    out of reach (recomputed) had none: one train. The solver's fall-back to one train when
+    the prescribed window ended infeasible fails too: that infeasibility is not certified, so
+    its note would excuse any relabelled window."""
+    wrong = _Worst()
+    for k, (train, c) in enumerate(zip(trains, chain)):
+        size, where = train["window"], f"session train {k + 1}: window"
+        if not isinstance(size, int) or isinstance(size, bool):
+            raise CertificateError(f"{where}: expected a count of trains, got {str(size)[:20]}")
+        left = problem.trains - k
+        if met(c["checks"][:, sm.states.index("F")], problem.force):
+            expected, why = problem.ahead(left), (f"problem.trains_ahead = {problem.trains_ahead}"
+                                                  f"{' (all)' if problem.trains_ahead == 0 else ''}, "
+                                                  f"{left} trains left")
+        else:
+            expected, why = 1, "out of reach: no window is solved"
+        if size != expected:
+            note = train["solver"].get("window_note") if isinstance(train["solver"], dict) else None
+            wrong.add(1.0, f"{where} {size}, expected {expected} train{'s' * (expected != 1)} ({why})"
+                           + (f"; solver.window_note: {str(note)[:120]}" if note else ""))
+    return condition("each train chosen by a window of the problem's look-ahead", wrong.where, wrong.residual, 0.0)
+
+
 def _optimality(sm, problem, trains: list, chain: list, fmu) -> tuple[list[dict], list[dict]]:
     """The certificate of the window that chose each optimized train, from the recomputed state."""
     failed, certificates = _Worst(), []
@@ -189,9 +221,7 @@ def _optimality(sm, problem, trains: list, chain: list, fmu) -> tuple[list[dict]
         if "note" in solver:  # the optimizer missed and full amplitudes were applied: not an optimum
             failed.add(1.0, f"{where}: not optimized ({solver['note'][:120]})")
             continue
-        size = train["window"]
-        if not isinstance(size, int) or isinstance(size, bool) or not 1 <= size <= problem.trains - k:
-            raise CertificateError(f"{where}: window: expected 1 to {problem.trains - k} trains, got {str(size)[:20]}")
+        size = train["window"]  # the problem's look-ahead (_look_ahead holds)
         planned = _numbers(solver.get("window_amplitudes"), size * m, f"{where}: solver.window_amplitudes")
         if np.any(planned[:m] != c["stored"]["amplitudes"]):
             failed.add(1.0, f"{where}: the window's first train is not the applied train")
@@ -278,6 +308,14 @@ def _certify(data: dict, fmu_dir: Path | None, source: str) -> dict:
         if name not in expected or not isinstance(baseline, dict) or "trains" not in baseline:
             raise CertificateError(f"{source}: baselines: {name[:60]!r} is not one of {', '.join(expected)}")
         times = np.array(expected[name])
+        if not isinstance(baseline["trains"], list):
+            raise CertificateError(f"{source}: baselines[{name!r}].trains: expected a list of trains")
+        # a baseline of another length (another run's) still replays, and its summary inflates
+        # or hides the fatigue the session saves against it
+        conditions.append(condition(f"baseline {name}: one train per train of the problem",
+                                    f"baselines[{name!r}].trains holds {len(baseline['trains'])} trains, expected "
+                                    f"problem.trains = {problem.trains}", abs(len(baseline["trains"]) - problem.trains),
+                                    0.0))
         chains[name] = _chain(sm, problem, baseline["trains"], lambda k, t=times: t, name)
         grids[name] = lambda k, t=times: t
         ones = all(np.all(c["stored"]["amplitudes"] == 1.0) for c in chains[name])
@@ -289,6 +327,7 @@ def _certify(data: dict, fmu_dir: Path | None, source: str) -> dict:
     conditions += _reproduced(sm, problem, chains, scale, grids)
     session = chains["session"]
     conditions += _task(sm, problem, trains, session)
+    conditions.append(_look_ahead(sm, problem, trains, session))
     conditions.append(_summaries(problem, {"session": (trains, data.get("summary")),
                                            **{name: (b["trains"], b.get("summary")) for name, b in
                                               stored_baselines.items()}}))
