@@ -11,13 +11,14 @@ os.environ.setdefault("QT_API", "pyside6")
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from PySide6 import __version__ as pyside_version  # noqa: E402
-from PySide6.QtCore import QElapsedTimer, Qt, QTimer, Signal, qVersion  # noqa: E402
+from PySide6.QtCore import QElapsedTimer, QEventLoop, Qt, QTimer, Signal, qVersion  # noqa: E402
 from PySide6.QtGui import QAction, QColor, QKeySequence  # noqa: E402
-from PySide6.QtWidgets import (QFileDialog, QHBoxLayout, QHeaderView, QLabel, QListWidget, QListWidgetItem,  # noqa: E402
-                               QMainWindow, QMessageBox, QProgressBar, QPushButton, QScrollArea, QSplitter,
-                               QTableWidget, QTableWidgetItem, QTabWidget, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QApplication, QFileDialog, QHBoxLayout, QHeaderView, QLabel, QListWidget,  # noqa: E402
+                               QListWidgetItem, QMainWindow, QMessageBox, QProgressBar, QPushButton, QScrollArea,
+                               QSplitter, QTableWidget, QTableWidgetItem, QTabWidget, QVBoxLayout, QWidget)
 
 from fatigue_opt import paths  # noqa: E402
+from fatigue_opt.certify.trust import UNCHECKED, checked  # noqa: E402
 from fatigue_opt.fmu_driver import sha256  # noqa: E402
 from fatigue_opt.report.plotting import draw_history, draw_strategy  # noqa: E402
 from fatigue_opt.kinds import kind_of  # noqa: E402
@@ -363,6 +364,8 @@ class MainWindow(QMainWindow):
         except ResultError as exc:
             self.show_error("Cannot open the result", str(exc))
             return False
+        self._progress(f"re-checking the certificate of {path} …")
+        data = checked(data, self.fmu_dir, str(path))  # the stored certificate is only a claim
         settings.remember_file(Path(path))
         self.add_run(data, None)
         self.status.setText(f"result {path}")
@@ -389,7 +392,7 @@ class MainWindow(QMainWindow):
 
         data, baseline = self.runs[self.current]
         try:
-            write_problem_report(data, Path(path), baseline, command="fatigue-opt gui (export)")
+            write_problem_report(data, Path(path), baseline, command="fatigue-opt gui (export)", fmu_dir=self.fmu_dir)
         except Exception as exc:  # the earlier report stays: the writer renames only on success
             self.show_error("Cannot write the report", f"{type(exc).__name__}: {exc}")
             return False
@@ -427,7 +430,14 @@ class MainWindow(QMainWindow):
         """A study's views in a window of their own (gui/study_view.py); a click opens a point."""
         from fatigue_opt.gui.study_view import StudyView
 
-        return self._show_view(lambda: StudyView(directory, self.open_result), "Cannot open the study")
+        return self._show_view(lambda: StudyView(directory, self.open_result, self.fmu_dir, self._progress),
+                               "Cannot open the study")
+
+    def _progress(self, line: str):
+        """A line of long work done here (re-checking certificates), drawn at once: the window
+        repaints, and takes no input until the work ends."""
+        self.status.setText(line)
+        QApplication.processEvents(QEventLoop.ProcessEventsFlag.ExcludeUserInputEvents)
 
     def _open_session_dialog(self):
         self._ask_path("Open session directory (fatigue-opt session --out)", "", self.open_session, directory=True)
@@ -604,9 +614,13 @@ class MainWindow(QMainWindow):
 
     def _fill_certificate(self, data: dict):
         certificate = data.get("certificate")
-        if not certificate:
-            self.verdict.setText(f"{data['problem']['meta']['name']}: no certificate in this result — the necessary "
-                                 f"conditions are not checked (fatigue-opt check computes them)")
+        if not certificate or certificate["verdict"] == UNCHECKED:
+            name = data["problem"]["meta"]["name"]
+            self.verdict.setText(f"{name}: no certificate in this result — the necessary conditions are not checked "
+                                 f"(fatigue-opt check computes them)" if not certificate else
+                                 f"{name}: the certificate stored in this result (verdict "
+                                 f"{certificate['stored_verdict']}) could not be re-checked, so it does not hold "
+                                 f"here: {certificate['reason']}")
             self.verdict.setStyleSheet(f"font-weight: bold; color: {text_color('error')}")
             self.conditions.clear()
             self.conditions.setRowCount(0)

@@ -36,10 +36,14 @@ class SessionView(QWidget):
         self.setWindowTitle(f"Session {problem['name']} — fatigue-opt")
         self.resize(1000, 720)
         layout = QVBoxLayout(self)
-        certificate = data.get("certificate", {}).get("verdict", "not checked (fatigue-opt check DIR/session.json)")
+        # stored claims, not re-checked here: a session's check replays every train and certifies
+        # every window again (a minute for 6 trains at K = 3), which `fatigue-opt check` does
+        stored = data.get("certificate", {}).get("verdict")
+        certificate = (f"{stored} as stored, not re-checked here" if stored else "not checked") + \
+            " (fatigue-opt check DIR/session.json computes it)"
         verdicts = [t["solver"].get("certificate", {}).get("verdict") for t in data["trains"]]
-        per_train = (f"; trains' windows certified (--certify): {verdicts.count('holds')} hold, "
-                     f"{verdicts.count('fails')} fail" if any(verdicts) else "")
+        per_train = (f"; trains' windows certified when solved (--certify, as stored): {verdicts.count('holds')} "
+                     f"hold, {verdicts.count('fails')} fail" if any(verdicts) else "")
         self.header = QLabel(f"{problem.get('title') or problem['name']}: {len(data['trains'])} of "
                              f"{problem['trains']} trains, status {data['status']}; task F ≥ {problem['force']:g} N "
                              f"over {problem['window'][0]:g}–{problem['window'][1]:g} s of each train; "

@@ -16,13 +16,16 @@ TABLE_COLUMNS = ("index", "J", "status", "verdict", "time", "worker")
 
 
 class StudyView(QWidget):
-    """One study, in its own window; `open_point(result_path)` shows a point's strategy."""
+    """One study, in its own window; `open_point(result_path)` shows a point's strategy. Each
+    point's certificate is computed again on opening (StudyDirectory.rechecked), against the
+    FMUs in `fmu_dir`, with a line per point to `say`."""
 
-    def __init__(self, directory: str | Path, open_point: Callable[[Path], object], parent=None):
+    def __init__(self, directory: str | Path, open_point: Callable[[Path], object], fmu_dir: Path | None = None,
+                 say: Callable[[str], None] = lambda line: None, parent=None):
         from fatigue_opt.gui.main_window import PlotCanvas  # the canvas that follows its size
 
         super().__init__(parent)
-        self.study: StudyDirectory = open_study(directory)
+        self.study: StudyDirectory = open_study(directory).rechecked(fmu_dir, say)
         self.open_point = open_point
         self.setWindowTitle(f"Study {self.study.name} — fatigue-opt")
         self.resize(1000, 720)

@@ -90,3 +90,21 @@ def test_session_report_prints_the_strategies_of_the_file(session_dir, tmp_path)
     for name, baseline in data["baselines"].items():
         lost = data["start_state"]["A"] - baseline["trains"][-1]["end_state"]["A"]
         assert f"{lost - A_lost:.5g}" in text, name
+
+
+def test_a_stored_session_certificate_is_shown_as_a_claim(qtbot, fmu_dir, session_dir, tmp_path):
+    """A session's check replays every train and certifies every window (a minute for 6 trains
+    at K = 3): the view does not run it, so it must not show the file's verdict as its own."""
+    from fatigue_opt.gui.main_window import MainWindow
+
+    copy = tmp_path / "session"
+    copy.mkdir()
+    data = json.loads((session_dir / "session.json").read_text())
+    data["certificate"] = {"verdict": "holds", "conditions": []}  # as an edited file may claim
+    (copy / "session.json").write_text(json.dumps(data))
+    window = MainWindow(fmu_dir)
+    qtbot.addWidget(window)
+    view = window.open_session(copy)
+    qtbot.addWidget(view)
+    assert "holds as stored, not re-checked here (fatigue-opt check DIR/session.json computes it)" in \
+        view.header.text()

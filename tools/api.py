@@ -291,6 +291,7 @@ class Result:
         """Wrap result data as solution_to_dict or results.load_result give it; `path` is the
         result.json it was read from or written to, `fmu_dir` the FMUs it was solved with."""
         self.data, self.path, self.fmu_dir = data, Path(path) if path else None, fmu_dir
+        self._unchecked = None  # what is shown of a stored certificate that could not be recomputed
 
     @classmethod
     def load(cls, path: str | Path) -> "Result":
@@ -402,13 +403,30 @@ class Result:
 
     @property
     def certificate(self) -> dict | None:
-        """The certificate (each necessary condition with residual, tolerance and verdict), if any."""
-        return self.data.get("certificate")
+        """The certificate (each necessary condition with residual, tolerance and verdict), if any.
+        One read from a file is only a claim: it is computed again first, once, as `fatigue-opt
+        check` does (fatigue_opt.certify.trust)."""
+        return self._checked().get("certificate")
 
     @property
     def verdict(self) -> str | None:
-        """"holds" if every condition of the certificate holds, "fails" if one does, None if uncertified."""
+        """"holds" if every condition of the certificate holds, "fails" if one does, "unchecked" if
+        the certificate of a result file could not be computed again, None if uncertified."""
         return self.certificate["verdict"] if self.certificate else None
+
+    def _checked(self) -> dict:
+        """The data as it may be shown; a recomputed certificate replaces the stored claim in
+        `data` (as check writes it), one that could not be recomputed only in what is shown, so
+        that `write` keeps the file's own (its next reader checks it again)."""
+        from fatigue_opt.certify.trust import UNCHECKED, checked
+
+        if self._unchecked is None:
+            shown = checked(self.data, self.fmu_dir, str(self.path or self.name))
+            if (shown.get("certificate") or {}).get("verdict") != UNCHECKED:
+                self.data = shown
+                return shown
+            self._unchecked = shown
+        return self._unchecked
 
     def certified(self, fmu_dir: Path | None = None) -> "Result":
         """This result with a (new) certificate, computed on the independent symbolic path against
@@ -456,7 +474,7 @@ class Result:
             compared = baseline_result(self.problem, ensure_fmus(fmu_dir or self.fmu_dir))
         else:
             compared = baseline.data if baseline else None
-        write_problem_report(self.data, Path(path), compared, self.data.get("command"))
+        write_problem_report(self._checked(), Path(path), compared, self.data.get("command"))
         return Path(path)
 
 

@@ -200,7 +200,7 @@ def cmd_report(args) -> int:
 
     check_destinations(reports=[args.pdf])
     try:
-        write_study_report(args.directory, args.pdf)
+        write_study_report(args.directory, args.pdf, _fmus(args), say=_say)
     except ResultError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -29,20 +29,22 @@ from fatigue_opt.results import check_result, read_json, result_problem, write_a
 from fatigue_opt.certify.conditions import CertificateError, verdict
 from fatigue_opt.certify.provenance import project_fmu, status_condition
 from fatigue_opt.certify.symbolic import symbolic_model
+from fatigue_opt.certify.trust import Fresh
 from fatigue_opt.kinds import kind_named
 
 __all__ = ["CertificateError", "certify_file", "certify_result", "format_certificate"]
 
 
 def certify_result(data: dict, fmu_dir: Path | None = None, source: str = "result") -> dict:
-    """The certificate of a checked result (load_result's data); CertificateError if broken."""
+    """The certificate of a checked result (load_result's data), marked as made in this process
+    (certify.trust); CertificateError if broken."""
     try:
         problem = result_problem(data)
     except ValueError as exc:
         raise CertificateError(str(exc)) from None
     sm = symbolic_model(problem.model)
     try:
-        return _certify(sm, problem, data, fmu_dir, source)
+        return Fresh(_certify(sm, problem, data, fmu_dir, source))
     except RuntimeError as exc:  # CasADi and CVODES report failures so, and so does the FMU driver
         # CasADi's last line names the solver's return code; the ones before it are call sites
         last = next((line.strip() for line in reversed(str(exc).splitlines()) if line.strip()), type(exc).__name__)

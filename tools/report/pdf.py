@@ -23,6 +23,7 @@ from reportlab.pdfbase import pdfmetrics
 from reportlab.pdfbase.ttfonts import TTFont
 from reportlab.platypus import Image, PageBreak, Paragraph, SimpleDocTemplate, Spacer, Table, TableStyle
 
+from fatigue_opt.certify.trust import UNCHECKED, checked
 from fatigue_opt.modelica import declaration, flat_model
 from fatigue_opt.report.plotting import draw_strategy, figure_png
 from fatigue_opt.studies.published import BAKIR_BEST, BAKIR_SOURCE, METRIC_KEYS, THESIS_SOURCE, THESIS_TABLE, thesis_metrics
@@ -194,6 +195,12 @@ def certificate_section(data: dict) -> list:
     certificate = data.get("certificate")
     if not certificate:
         return [_p("Optimality certificate", "h2"), _p("Not checked (run fatigue-opt check).")]
+    if certificate["verdict"] == UNCHECKED:
+        return [_p("Optimality certificate", "h2"),
+                _p(f"Not re-checked: the certificate stored in the result file (verdict "
+                   f"{_esc(certificate['stored_verdict'])}) could not be computed again, so it is not shown and "
+                   f"does not hold for this report.", "verdict_fail"),
+                _p(_esc(certificate["reason"]), "small")]
     verdict = certificate["verdict"]
     flow = [_p("Optimality certificate: necessary conditions", "h2"),
             _p(f"Verdict: the necessary conditions {'HOLD' if verdict == 'holds' else 'FAIL'}.",
@@ -313,8 +320,12 @@ def _declared_source(model: str) -> tuple[str, str, str]:
     return flat.description, " ".join(source.split()).rstrip(".:;,"), "the problem file's own"
 
 
-def write_problem_report(data: dict, path: Path, baseline: dict | None = None, command: str | None = None):
+def write_problem_report(data: dict, path: Path, baseline: dict | None = None, command: str | None = None,
+                         fmu_dir: Path | None = None):
+    """The report of one result; a certificate read from a file is computed again first
+    (certify.trust), against the FMUs in `fmu_dir`."""
     meta = data["problem"]["meta"]
+    data = checked(data, fmu_dir, meta["name"])
     title = meta.get("title") or meta["name"]
     flow = _title_block(title, data["model"])
     flow += problem_flowables(data, baseline, command, heading="Optimal strategy" if data["status"] != "evaluated"

@@ -148,7 +148,9 @@ def write_session_report(data: dict, path: Path):
     verdicts = [t["solver"].get("certificate", {}).get("verdict") for t in data["trains"]]
     if any(verdicts):
         flow.append(_p(f"Certificates (KKT conditions of each train's window on the adjoint module's path, from the "
-                       f"train's start state): {verdicts.count('holds')} hold, {verdicts.count('fails')} fail, "
+                       f"train's start state), as each train's solve recorded them (those of trains an earlier run "
+                       f"solved are read from session.json; <i>fatigue-opt check DIR/session.json</i> computes every "
+                       f"one again): {verdicts.count('holds')} hold, {verdicts.count('fails')} fail, "
                        f"{len(verdicts) - verdicts.count('holds') - verdicts.count('fails')} not run.", "body"))
     wall = data.get("wall_time_trains")
     if wall and data["trains"]:

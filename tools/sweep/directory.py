@@ -3,13 +3,14 @@ was varied, the criteria, each point's directory), DIR/table.parquet, DIR/points
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Callable
 
 import pandas as pd
 
 from fatigue_opt.results import ResultError, load_result, write_atomic
-from fatigue_opt.sweep.table import pareto_front, read_table
+from fatigue_opt.sweep.table import pareto_front, read_table, result_columns
 
 DESCRIPTION = "study.json"
 
@@ -55,6 +56,36 @@ class StudyDirectory:
 
     def result(self, index: int) -> dict:
         return load_result(self.result_path(index))
+
+    def rechecked(self, fmu_dir: Path | None = None, say: Callable[[str], None] = lambda line: None) \
+            -> "StudyDirectory":
+        """This study with each solved point's row taken from its result file and its certificate
+        computed again (certify.trust): the table and the stored certificates are claims that
+        anyone can edit. One point after the other; a line per point to `say`."""
+        rows = self.table.to_dict("records")
+        solved = [row for row in rows if row.get("status") != "error"]
+        for k, row in enumerate(solved, start=1):
+            columns, reason = self._rechecked_columns(int(row["index"]), fmu_dir)
+            row.update(columns)
+            say(f"{self.name}: point {int(row['index'])} re-checked ({k}/{len(solved)}): "
+                f"certificate {row['verdict'] or 'none'}" + (f": {reason}" if reason else ""))
+        return replace(self, table=pd.DataFrame(rows))
+
+    def _rechecked_columns(self, index: int, fmu_dir: Path | None) -> tuple[dict, str | None]:
+        """The table's columns of point `index` from its result file, and why it was not re-checked."""
+        from fatigue_opt.certify.trust import UNCHECKED, checked
+        from fatigue_opt.problems import problem_from_dict
+        from fatigue_opt.sweep.study import problem_hash
+
+        path = self.result_path(index)
+        try:
+            data = load_result(path)
+        except ResultError as exc:
+            return {"verdict": UNCHECKED}, str(exc)
+        if problem_hash(problem_from_dict(data["problem"], str(path))) != self.description["points"][index]["hash"]:
+            return {"verdict": UNCHECKED}, f"{path}: the result of another problem than the point's"
+        data = checked(data, fmu_dir, str(path))
+        return result_columns(data), (data.get("certificate") or {}).get("reason")
 
 
 def open_study(path: str | Path) -> StudyDirectory:

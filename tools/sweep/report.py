@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 from reportlab.lib.units import cm
 from reportlab.platypus import Image, KeepTogether, PageBreak, Spacer
 
+from fatigue_opt.certify.trust import UNCHECKED
 from fatigue_opt.report.pdf import FIGURE_DPI, PAGE_WIDTH, _build, _esc, _num, _p, _table
 from fatigue_opt.report.plotting import figure_png
 from fatigue_opt.sweep import figures
@@ -47,13 +49,16 @@ def study_flowables(study: StudyDirectory) -> list:
     front = study.front()
     good = figures.certified(table)
     failed = table[table["status"] == "error"] if "status" in table else table.iloc[:0]
-    uncertified = len(table) - len(good) - len(failed)
+    unchecked = int((table["verdict"] == UNCHECKED).sum()) if "verdict" in table else 0
+    uncertified = len(table) - len(good) - len(failed) - unchecked
     flow = [_p(f"Study {_esc(d['name'])}", "title"),
             _p(f"{len(d['points'])} points ({_esc(d['sample'])}) on the problem {_esc(d['base'])} "
                f"({_esc(d['model'])}), from {_esc(d['source'])}. Each point was solved and certified like a single "
-               f"solve (<i>fatigue-opt check</i>); only certified points enter the front.")]
+               f"solve, and its certificate computed again from its result file for this report (<i>fatigue-opt "
+               f"check</i>); only certified points enter the front.")]
     rows = [["", "value"], ["points in the study", len(d["points"])], ["solved and certified", len(good)],
-            ["solved, certificate fails", uncertified], ["failed (error recorded)", len(failed)],
+            ["solved, certificate fails", uncertified],
+            ["solved, certificate could not be re-checked", unchecked], ["failed (error recorded)", len(failed)],
             ["not run yet", len(d["points"]) - len(table)],
             ["criteria of the front", ", ".join(f"{c} ({s})" for c, s in study.criteria)],
             ["non-dominated points", len(front)],
@@ -102,6 +107,9 @@ def study_flowables(study: StudyDirectory) -> list:
     return flow
 
 
-def write_study_report(directory: str | Path, pdf: str | Path):
-    study = open_study(directory)
+def write_study_report(directory: str | Path, pdf: str | Path, fmu_dir: Path | None = None,
+                       say: Callable[[str], None] = lambda line: None):
+    """The report of a study directory, each point's certificate computed again first against
+    the FMUs in `fmu_dir` (StudyDirectory.rechecked; `say` gets a line per point)."""
+    study = open_study(directory).rechecked(fmu_dir, say)
     _build(Path(pdf), f"Study {study.name}", study_flowables(study))

@@ -25,15 +25,20 @@ def row_of(point, record: dict, fmu_sha256: str, study) -> dict:
     row = {"index": point.index, "name": point.problem.name, "hash": point.hash, **point.values,
            "J": None, "status": "error", "verdict": None}
     if record["ok"]:
-        data = record["data"]
-        row.update(J=data["objective"], status=data["status"],
-                   verdict=(data.get("certificate") or {}).get("verdict"))
-        row.update({k: v for k, v in (data.get("metrics") or {}).items() if not isinstance(v, dict)})
-        row.update({f"final_{k}": v for k, v in data["final_state"].items()})
-        row["iterations"] = data["solver"].get("iterations")
+        row.update(result_columns(record["data"]))
     row.update(warm_start=record.get("warm_start"), cold_after_warm=record.get("cold_after_warm"), time=record["time"], worker=record["worker"],
                error=record.get("error"), fmu_sha256=fmu_sha256)
     return row
+
+
+def result_columns(data: dict) -> dict:
+    """The columns a point's result gives: J, status, the verdict of its certificate, the
+    metrics, final_X, iterations."""
+    return {"J": data["objective"], "status": data["status"],
+            "verdict": (data.get("certificate") or {}).get("verdict"),
+            **{k: v for k, v in (data.get("metrics") or {}).items() if not isinstance(v, dict)},
+            **{f"final_{k}": v for k, v in data["final_state"].items()},
+            "iterations": data["solver"].get("iterations")}
 
 
 def read_rows(study, out: Path) -> pd.DataFrame:
