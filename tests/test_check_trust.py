@@ -150,6 +150,7 @@ def test_tampered_effort_results_fail(j1, tmp_path, fmu_dir, capsys, damage, con
     (lambda d: d.update(objective=d["objective"] + 0.01), "objective reproduced"),
     (lambda d: d["units"].update(F="kN"), "units as the model declares them"),  # an outside review's
     (lambda d: d["units"].update(time="ms"), "units as the model declares them"),
+    (lambda d: d["units"].pop("F"), "units as the model declares them"),  # F shown without a unit
 ])
 def test_tampered_pulse_results_fail(bakir_times, tmp_path, fmu_dir, capsys, damage, condition):
     data = copy.deepcopy(bakir_times)
@@ -227,6 +228,8 @@ def test_check_fmu_dir_option_selects_the_project_build(j1, tmp_path, fmu_dir, c
     ("bakir_times", lambda d: d["pulses"]["times"].__setitem__(3, 0.01), "must not decrease"),
     ("bakir_times", lambda d: d["pulses"]["times"].__setitem__(0, -0.01), "t_pulse[1] = -0.01 is outside"),
     ("bakir_times", lambda d: d["pulses"].update(times=None), "needs pulses.times"),
+    ("j1", lambda d: d.update(units=list(d["units"])), "units: expected an object"),  # a traceback before
+    ("j1", lambda d: d["units"].update(MA=1), "units: expected an object"),
 ])
 def test_broken_results_exit_2_with_one_line(j1, bakir_times, tmp_path, fmu_dir, capsys, which, damage, expected):
     data = copy.deepcopy(j1 if which == "j1" else bakir_times)

@@ -50,6 +50,7 @@ def test_a_thesis_problem_over_another_horizon_is_not_compared(fmu_dir):
 @pytest.mark.parametrize("change, expected", [
     ({}, True), ({"t_final": 20.0}, False), ({"parameters": {"F": 0.03}}, False), ({"lower": None}, True),
     ({"intervals": 100}, True),  # a piecewise-constant effort on any grid is one of the thesis' efforts
+    ({"parameters": {"F": 0.0206, "R": 0.0084}}, True),  # the Modelica defaults, written out
 ])
 def test_the_thesis_problem_is_its_model_parameters_and_horizon(change, expected):
     assert of_thesis_problem(replace(J1, **change)) is expected

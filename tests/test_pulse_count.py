@@ -227,3 +227,31 @@ def test_a_row_without_its_train_is_not_certified(solved, fmu_dir):
     del next(r for r in tampered["solver"]["counts"] if r["count"] == 2)["pulses"]
     with pytest.raises(CertificateError, match=r"solver.counts, count 2: a pulse result needs pulses.times"):
         certify_result(tampered, fmu_dir)
+
+
+def test_the_chosen_count_s_row_holds_the_result_s_train(solved, fmu_dir):
+    from fatigue_opt.certify.conditions import CertificateError
+
+    _, _, data = solved
+    n = data["problem"]["pulses"]["count"]
+    tampered = _without_certificate(data)
+    row = next(r for r in tampered["solver"]["counts"] if r["count"] == n)
+    row["pulses"]["times"] = row["pulses"]["times"][:2]  # an outside review's: a 2-pulse train in the chosen row
+    with pytest.raises(CertificateError, match=rf"solver.counts, count {n}: 2 pulse times for count = {n}"):
+        certify_result(tampered, fmu_dir)
+    row["pulses"]["times"] = list(np.array(data["pulses"]["times"]) * 0.999)
+    assert _failing(certify_result(tampered, fmu_dir)) == ["the other counts' trains feasible and stationary"]
+
+
+def test_a_row_s_price_per_pulse_and_status_are_checked(solved, fmu_dir):
+    from fatigue_opt.certify.conditions import CertificateError
+
+    _, _, data = solved
+    tampered = _without_certificate(data)
+    tampered["solver"]["counts"][0]["pulse_cost"] = 0.0
+    assert _failing(certify_result(tampered, fmu_dir)) == ["the other counts' trains feasible and stationary"]
+    tampered = _without_certificate(data)
+    tampered["solver"]["counts"][0]["status"] = "bogus"
+    with pytest.raises(CertificateError, match="solver.counts, count 2: status is 'bogus'"):
+        certify_result(tampered, fmu_dir)
+

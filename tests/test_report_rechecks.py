@@ -165,3 +165,37 @@ def test_the_desktop_tool_draws_no_tampered_study_point_as_certified(tampered_st
     header = [view.table.horizontalHeaderItem(c).text() for c in range(view.table.columnCount())]
     verdicts = [view.table.item(r, header.index("verdict")).text() for r in range(view.table.rowCount())]
     assert verdicts == ["holds", "fails", "holds"]
+
+
+def test_a_study_row_s_own_claims_are_not_taken(tampered_study, fmu_dir, tmp_path):
+    """An outside review's: a row marked failed, with its verdict kept and its numbers made up,
+    was not re-checked and still counted certified (and dominated the front); the varied values
+    of the table, reversed, were shown beside the other points' J; a row whose file is gone
+    kept its verdict."""
+    study_dir = tmp_path / "study"
+    shutil.copytree(tampered_study, study_dir)
+    table = pd.read_parquet(study_dir / "table.parquet")
+    key = "objective.weights.B2"
+    honest = list(table[key])
+    table.loc[table["index"] == 0, ["status", "J", "a", "final_e"]] = ["error", 9998.0, 9999.0, 1.0]
+    table[key] = honest[::-1]
+    table.to_parquet(study_dir / "table.parquet", index=False)
+    study = open_study(study_dir)
+    study.result_path(2).unlink()
+    rows = study.rechecked(fmu_dir).table.set_index("index")
+    first = load_result(study.result_path(0))
+    assert (rows.loc[0, "status"], rows.loc[0, "J"], rows.loc[0, "verdict"]) == (first["status"], first["objective"],
+                                                                                 "holds")
+    assert list(rows[key][:2]) == honest[:2]  # from the problems the files solved
+    assert rows.loc[2, "verdict"] == "unchecked"
+
+
+def test_a_copy_of_a_certified_result_edited_since_is_checked_again(solved, fmu_dir):
+    import copy
+    import pickle
+
+    result = fo.read_result(solved)
+    assert result.verdict == "holds"  # computed here: the mark of this process
+    for copied in (copy.deepcopy(result.data), pickle.loads(pickle.dumps(result.data))):
+        copied["objective"] *= 1.5  # the review's: the mark kept through the copy, the numbers not
+        assert fo.Result(copied, fmu_dir=fmu_dir).verdict == "fails"

@@ -290,6 +290,10 @@ def check_result(data, source: str):
     if abs(times[0]) > 1e-12 or abs(times[-1] - problem.t_final) > 1e-9 * max(1.0, problem.t_final):
         raise ResultError(f"{source}: trajectory runs from {times[0]} to {times[-1]} s, the problem from 0 to "
                           f"{problem.t_final} s")
+    units = data.get("units", {})
+    if not isinstance(units, dict) or not all(isinstance(u, str) for u in units.values()):
+        raise ResultError(f"{source}: units: expected an object of variable name -> unit text (\"F\": \"N\"), got "
+                          f"{shown(units)}")
     if not isinstance(data["final_state"], dict):
         raise ResultError(f"{source}: final_state: expected an object of state values, got "
                           f"{type(data['final_state']).__name__}")

@@ -44,7 +44,7 @@ def certify_result(data: dict, fmu_dir: Path | None = None, source: str = "resul
         raise CertificateError(str(exc)) from None
     sm = symbolic_model(problem.model)
     try:
-        return Fresh(_certify(sm, problem, data, fmu_dir, source))
+        return Fresh(_certify(sm, problem, data, fmu_dir, source), of=data)
     except RuntimeError as exc:  # CasADi and CVODES report failures so, and so does the FMU driver
         # CasADi's last line names the solver's return code; the ones before it are call sites
         last = next((line.strip() for line in reversed(str(exc).splitlines()) if line.strip()), type(exc).__name__)

@@ -162,15 +162,18 @@ def _compare_numbers(stored, recomputed, where: str, source: str) -> list[tuple[
 
 def compare_units(problem, data: dict) -> dict:
     """The stored units (result.json units, the CSV's and the tables' headers) as the Modelica
-    source declares them: a number in the wrong unit is a wrong number."""
+    source declares them, one for every trajectory column: a number in the wrong unit is a wrong
+    number, and one without its unit is read in whatever unit the reader guesses."""
     from fatigue_opt.modelica import declaration
 
     model = declaration(problem.model)
     units = data.get("units") or {}
-    wrong = [f"{name} [{unit}], declared [{'s' if name == 'time' else model.unit(name)}]"
-             for name, unit in units.items() if unit != ("s" if name == "time" else model.unit(name))]
-    return condition("units as the model declares them", "stored units that differ from the Modelica declarations"
-                     + (f": {'; '.join(wrong[:5])}" if wrong else ": none"), len(wrong), 0.0, "units")
+    declared = lambda name: "s" if name == "time" else model.unit(name)  # noqa: E731
+    wrong = [f"{name} [{unit}], declared [{declared(name)}]" for name, unit in units.items() if unit != declared(name)]
+    wrong += [f"{name} without its unit [{declared(name)}]" for name in data["trajectory"] if name not in units]
+    return condition("units as the model declares them", "stored units that differ from the Modelica declarations, "
+                     "and trajectory columns without one" + (f": {'; '.join(wrong[:5])}" if wrong else ": none"),
+                     len(wrong), 0.0, "units")
 
 
 def _with_stored_ratios(replayed: dict, stored) -> dict:

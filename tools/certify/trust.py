@@ -15,8 +15,24 @@ UNCHECKED = "unchecked"
 
 
 class Fresh(dict):
-    """A certificate made in this process (certify_result, or not_rechecked); the JSON of a
-    file reads plain dicts, never this."""
+    """A certificate made in this process (certify_result, or not_rechecked), with the digest of
+    the result it is of: the JSON of a file reads plain dicts, never this, and a copy of the
+    result edited since (copy.deepcopy and pickle keep the mark) no longer matches its digest."""
+
+    def __init__(self, certificate: dict, of: dict):
+        super().__init__(certificate)
+        self.digest = digest(of)
+
+
+def digest(data: dict) -> str:
+    """SHA-256 of a result's numbers and records, its certificate left out (about 15 ms for J1's
+    3,001 samples)."""
+    import hashlib
+    import json
+
+    document = {k: v for k, v in data.items() if k != "certificate"}
+    text = json.dumps(document, sort_keys=True, default=lambda v: v.tolist() if hasattr(v, "tolist") else repr(v))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def checked(data: dict, fmu_dir: Path | None = None, source: str = "result") -> dict:
@@ -24,7 +40,7 @@ def checked(data: dict, fmu_dir: Path | None = None, source: str = "result") -> 
     none (shown as not checked), else a copy with the certificate computed again now against
     the project's FMUs in `fmu_dir` (built first if the sources changed, as check does)."""
     stored = data.get("certificate")
-    if stored is None or isinstance(stored, Fresh):
+    if stored is None or isinstance(stored, Fresh) and stored.digest == digest(data):
         return data
     from fatigue_opt.api import ensure_fmus
     from fatigue_opt.build.errors import ModelError
@@ -35,11 +51,11 @@ def checked(data: dict, fmu_dir: Path | None = None, source: str = "result") -> 
         check_result(data, source)
         certificate = certify_result(data, ensure_fmus(fmu_dir), source)
     except (ValueError, ModelError, OSError) as exc:  # a broken file (as check's exit 2), or no FMUs to check with
-        certificate = not_rechecked(stored, str(exc))
+        certificate = not_rechecked(stored, str(exc), data)
     return {**data, "certificate": certificate}
 
 
-def not_rechecked(stored, reason: str) -> Fresh:
+def not_rechecked(stored, reason: str, of: dict) -> Fresh:
     """What is shown instead of a stored certificate that could not be computed again."""
-    return Fresh(verdict=UNCHECKED, reason=reason, conditions=[],
-                 stored_verdict=stored.get("verdict") if isinstance(stored, dict) else None)
+    return Fresh({"verdict": UNCHECKED, "reason": reason, "conditions": [],
+                  "stored_verdict": stored.get("verdict") if isinstance(stored, dict) else None}, of)

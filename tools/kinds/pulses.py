@@ -109,6 +109,7 @@ def count_conditions(sm, problem, data: dict, fmu_path, source: str) -> list[dic
     import dataclasses
 
     from fatigue_opt.certify.conditions import CertificateError, condition
+    from fatigue_opt.certify.provenance import FINISHED, UNFINISHED
     from fatigue_opt.certify.pulses import pulse_conditions
     from fatigue_opt.certify.replay import agreement_tolerance
     from fatigue_opt.results import ResultError
@@ -133,14 +134,24 @@ def count_conditions(sm, problem, data: dict, fmu_path, source: str) -> list[dic
     unsolved, failing, replayed = [], [], {problem.count: data["objective"]}
     for row in rows:
         m = row["count"]
-        if row.get("status") == "failed":
+        at_m, where = dataclasses.replace(problem, count=m), f"{source}: solver.counts, count {m}"
+        if row.get("status") not in FINISHED + UNFINISHED:
+            raise CertificateError(f"{where}: status is {str(row.get('status'))[:40]!r}, expected one of "
+                                   f"{', '.join(FINISHED + UNFINISHED)}")
+        if row.get("pulse_cost") != at_m.count_cost():
+            failing.append(f"{m}: pulse_cost {str(row.get('pulse_cost'))[:20]}, expected {at_m.count_cost():g}")
+        if row["status"] == "failed":
             unsolved.append(m)
-        elif m != problem.count:
-            at_m, where = dataclasses.replace(problem, count=m), f"{source}: solver.counts, count {m}"
-            try:
-                check_result(row, at_m, where)
-            except ResultError as exc:
-                raise CertificateError(f"{exc} (each row holds its count's train, as the solver writes it)") from None
+            continue
+        try:
+            check_result(row, at_m, where)
+        except ResultError as exc:
+            raise CertificateError(f"{exc} (each row holds its count's train, as the solver writes it)") from None
+        if m == problem.count:  # the chosen train, checked as the result's
+            if not all(np.array_equal(np.asarray(row["pulses"][k], float), np.asarray(data["pulses"][k], float))
+                       for k in row["pulses"] if k != "unit_times"):
+                failing.append(f"{m}: the row's train is not the result's")
+        else:
             checks, train = feasibility(sm, at_m, row, where)
             optimality_checks, details = pulse_conditions(sm, at_m, *train, fmu_path)
             failing += [f"{m}: {c['name']}" for c in checks + optimality_checks if c["verdict"] == "fails"]
@@ -155,7 +166,8 @@ def count_conditions(sm, problem, data: dict, fmu_path, source: str) -> list[dic
         condition("every count solved", f"counts of {low}..{high} whose every start failed"
                   + (f": {', '.join(map(str, unsolved))}" if unsolved else ": none"), len(unsolved), 0.0, "counts"),
         condition("the other counts' trains feasible and stationary", "conditions the train of another count fails "
-                  "(the constraints and the necessary conditions, as for the chosen train)"
+                  "(the constraints and the necessary conditions, as for the chosen train), and rows whose price per "
+                  "pulse or train is not theirs"
                   + (f": {'; '.join(failing)}" if failing else ": none"), len(failing), 0.0, "conditions"),
     ]
 

@@ -45,7 +45,7 @@ def of_thesis_problem(problem) -> bool:
     """The thesis' model and parameters over T = 30 s (j1.toml's), on which its metrics were
     measured; any effort of such a problem is one of the thesis' (B unbounded there)."""
     seed = _seed("j1.toml")
-    return all(getattr(problem, name) == getattr(seed, name) for name in ("model", "parameters", "t_final"))
+    return _same(problem, seed, ("model", "t_final"))
 
 
 # Bakir et al.: pulse trains (s) and their published F(T) (N); eta_i = 1
@@ -75,14 +75,25 @@ def of_bakir_problem(problem, times, quantities: dict) -> bool:
     from fatigue_opt.modelica import declaration
 
     seed = _seed("bakir_times.toml")
-    if not all(getattr(problem, name) == getattr(seed, name) for name in
-               ("model", "parameters", "t_final", "count", "weights", "tracking", "charge", "pulse_cost", "counts")):
+    if not _same(problem, seed, ("model", "t_final", "count", "weights", "tracking", "charge", "pulse_cost", "counts")):
         return False
     times = np.asarray(times, float)
     gaps = np.diff(np.append(times, seed.t_final))
     return bool(abs(times[0]) <= TIME_TOLERANCE and gaps.min() >= seed.min_interval - TIME_TOLERANCE) and all(
         np.array_equal(np.asarray(quantities[name], float), seed.start_values(quantity))
         for name, quantity in declaration(seed.model).pulse.quantities.items())
+
+
+def _same(problem, seed, fields) -> bool:
+    """The same in `fields` and in the model's parameters (a value set to its Modelica default
+    is no change)."""
+    from fatigue_opt.modelica import declaration
+
+    def changed(p) -> dict:
+        declared = declaration(p.model).parameters
+        return {k: v for k, v in p.parameters.items() if k not in declared or v != declared[k].start}
+
+    return all(getattr(problem, f) == getattr(seed, f) for f in fields) and changed(problem) == changed(seed)
 
 
 def _seed(file: str):

@@ -9,6 +9,7 @@ from typing import Callable
 
 import pandas as pd
 
+from fatigue_opt.certify.trust import UNCHECKED
 from fatigue_opt.results import ResultError, load_result, write_atomic
 from fatigue_opt.sweep.table import pareto_front, read_table, result_columns
 
@@ -59,33 +60,51 @@ class StudyDirectory:
 
     def rechecked(self, fmu_dir: Path | None = None, say: Callable[[str], None] = lambda line: None) \
             -> "StudyDirectory":
-        """This study with each solved point's row taken from its result file and its certificate
-        computed again (certify.trust): the table and the stored certificates are claims that
-        anyone can edit. One point after the other; a line per point to `say`."""
+        """This study with each point's row taken from its result file, its certificate computed
+        again (certify.trust) and its varied values read from the problem the file solved: the
+        table and the stored certificates are claims that anyone can edit. A point without a
+        readable result of its own problem keeps no verdict. One point after the other; a line
+        per point to `say`."""
         rows = self.table.to_dict("records")
-        solved = [row for row in rows if row.get("status") != "error"]
-        for k, row in enumerate(solved, start=1):
-            columns, reason = self._rechecked_columns(int(row["index"]), fmu_dir)
+        for k, row in enumerate(rows, start=1):
+            index = int(row["index"])
+            if not self.result_path(index).is_file():  # a failed point, or one whose file is gone
+                row["verdict"] = None if row.get("status") == "error" else UNCHECKED
+                if row["verdict"]:
+                    say(f"{self.name}: point {index} ({k}/{len(rows)}): no result file, certificate unchecked")
+                continue
+            columns, reason = self._rechecked_columns(index, fmu_dir)
             row.update(columns)
-            say(f"{self.name}: point {int(row['index'])} re-checked ({k}/{len(solved)}): "
-                f"certificate {row['verdict'] or 'none'}" + (f": {reason}" if reason else ""))
+            say(f"{self.name}: point {index} re-checked ({k}/{len(rows)}): certificate {row['verdict'] or 'none'}"
+                + (f": {reason}" if reason else ""))
         return replace(self, table=pd.DataFrame(rows))
 
     def _rechecked_columns(self, index: int, fmu_dir: Path | None) -> tuple[dict, str | None]:
-        """The table's columns of point `index` from its result file, and why it was not re-checked."""
-        from fatigue_opt.certify.trust import UNCHECKED, checked
+        """The table's columns of point `index` from its result file (the varied values from the
+        problem it solved), and why it was not re-checked or what its certificate fails."""
+        from fatigue_opt.certify.trust import checked
         from fatigue_opt.problems import problem_from_dict
         from fatigue_opt.sweep.study import problem_hash
 
         path = self.result_path(index)
         try:
             data = load_result(path)
-        except ResultError as exc:
+            if problem_hash(problem_from_dict(data["problem"], str(path))) != self.description["points"][index]["hash"]:
+                raise ResultError(f"{path}: the result of another problem than the point's")
+            values = {key: _key_of(data["problem"], key) for key in self.keys}
+        except (ResultError, KeyError) as exc:
             return {"verdict": UNCHECKED}, str(exc)
-        if problem_hash(problem_from_dict(data["problem"], str(path))) != self.description["points"][index]["hash"]:
-            return {"verdict": UNCHECKED}, f"{path}: the result of another problem than the point's"
         data = checked(data, fmu_dir, str(path))
-        return result_columns(data), (data.get("certificate") or {}).get("reason")
+        certificate = data.get("certificate") or {}
+        failing = [c["name"] for c in certificate.get("conditions", []) if c["verdict"] == "fails"]
+        return {**values, **result_columns(data)}, certificate.get("reason") or ", ".join(failing[:3]) or None
+
+
+def _key_of(doc: dict, key: str):
+    """The value of the dotted `key` in a problem document (as study.set_key sets it)."""
+    for name in key.split("."):
+        doc = doc[name]
+    return doc
 
 
 def open_study(path: str | Path) -> StudyDirectory:
