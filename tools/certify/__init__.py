@@ -5,7 +5,7 @@ In this order, on a path independent of the FMU and of the optimizer (the Modeli
 through pymoca and CasADi, integrated by CVODES; see symbolic.py):
 1. provenance.py: the solve finished; the result's FMU is this project's build (by SHA-256).
 2. feasibility.py: every constraint of the stored problem holds for the stored strategy.
-3. replay.py: the strategy simulated again gives every stored number.
+3. replay.py: the strategy simulated again gives every stored number, in its declared unit.
 4. effort.py / pulses.py: Pontryagin-type necessary conditions (costate, KKT).
 An infeasible strategy gets no optimality conditions: they mean nothing off the feasible set.
 
@@ -15,8 +15,12 @@ the problem (interval or pulse count), values outside the domain the Modelica so
 (min/max, asserts on parameters: amplitudes in [0, 1], times >= 0 and not decreasing), or a
 strategy the integrator cannot simulate (B = 1e300). A well-formed result is wrong (verdict
 fails, exit 1) when a condition fails: a violated constraint of the problem (bounds, fixed
-values, t_1 = 0, gaps), a stored number the strategy does not give, an unfinished solve, an
-FMU that is not this project's build, or a failed optimality condition.
+values, t_1 = 0, gaps), a stored number the strategy does not give or in another unit than
+the declared one, an unfinished solve, an FMU that is not this project's build, or a failed
+optimality condition.
+
+A certificate read from a file is a claim: what shows one (reports, the API, the desktop tool)
+computes it again first (trust.py).
 """
 from __future__ import annotations
 
