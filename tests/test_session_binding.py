@@ -7,13 +7,12 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 
 import pytest
 
-from fatigue_opt.cli import main
 from fatigue_opt.session_problem import session_from_dict
 from fatigue_opt.solvers import session as S
+from test_attack_new_kinds import check_session as check
 
 SHORT = {"meta": {"name": "short"}, "model": {"name": "DingForceFatigue"},
          "session": {"trains": 3, "on": 0.4, "rest": 1.0},
@@ -34,18 +33,6 @@ def runs(fmu_dir, tmp_path_factory):
     sessions = {k: (problem(3, k), S.solve_session_to(problem(3, k), out / f"k{k}", fmu_dir)) for k in (1, 0)}
     longer = S.solve_session_to(problem(5, 1), out / "long", fmu_dir)
     return sessions, longer["baselines"]
-
-
-def check(data: dict, tmp_path, fmu_dir, capsys) -> tuple[int, list[str], str, str]:
-    """(exit code, names of the failed conditions, stdout, stderr) of `fatigue-opt check`."""
-    path = tmp_path / "session.json"
-    path.write_text(json.dumps(data), encoding="utf-8")
-    capsys.readouterr()
-    code = main(["--fmu-dir", str(fmu_dir), "check", str(path), "--no-write"])
-    out, err = capsys.readouterr()
-    assert "Traceback" not in err, err
-    return code, [line.split("] ", 1)[1].split(": residual")[0] for line in out.splitlines() if "[FAIL]" in line], \
-        out, err
 
 
 def relabelled(p, data: dict, ahead) -> dict:
