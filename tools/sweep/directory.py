@@ -84,27 +84,20 @@ class StudyDirectory:
         problem it solved), and why it was not re-checked or what its certificate fails."""
         from fatigue_opt.certify.trust import checked
         from fatigue_opt.problems import problem_from_dict
-        from fatigue_opt.sweep.study import problem_hash
+        from fatigue_opt.sweep.study import get_key, problem_hash
 
         path = self.result_path(index)
         try:
             data = load_result(path)
             if problem_hash(problem_from_dict(data["problem"], str(path))) != self.description["points"][index]["hash"]:
                 raise ResultError(f"{path}: the result of another problem than the point's")
-            values = {key: _key_of(data["problem"], key) for key in self.keys}
+            values = {key: get_key(data["problem"], key) for key in self.keys}
         except (ResultError, KeyError) as exc:
             return {"verdict": UNCHECKED}, str(exc)
         data = checked(data, fmu_dir, str(path))
         certificate = data.get("certificate") or {}
         failing = [c["name"] for c in certificate.get("conditions", []) if c["verdict"] == "fails"]
         return {**values, **result_columns(data)}, certificate.get("reason") or ", ".join(failing[:3]) or None
-
-
-def _key_of(doc: dict, key: str):
-    """The value of the dotted `key` in a problem document (as study.set_key sets it)."""
-    for name in key.split("."):
-        doc = doc[name]
-    return doc
 
 
 def open_study(path: str | Path) -> StudyDirectory:

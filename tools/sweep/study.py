@@ -315,6 +315,13 @@ def set_key(doc: dict, key: str, value) -> dict:
     return doc
 
 
+def get_key(doc: dict, key: str):
+    """The value of the dotted `key` in a problem document (KeyError if it has none)."""
+    for name in key.split("."):
+        doc = doc[name]
+    return doc
+
+
 def _point(index: int, values: dict, base: Problem, study: str, source: str) -> Point:
     doc = problem_to_dict(base)
     for key, value in values.items():
