@@ -7,6 +7,8 @@ optimal pulse trains for n = 8, T = 0.4 s, I_m = 10 ms.
 """
 from __future__ import annotations
 
+import functools
+
 THESIS_SOURCE = ("Y.-T. Chiu, The optimal control strategy for studying sustained muscle force production "
                  "based on optimal control theory, master thesis, National Taiwan University, 2023")
 BAKIR_SOURCE = ("T. Bakir, B. Bonnard, L. Bourdin, J. Rouot, Direct and indirect methods to optimize the "
@@ -96,6 +98,7 @@ def _same(problem, seed, fields) -> bool:
     return all(getattr(problem, f) == getattr(seed, f) for f in fields) and changed(problem) == changed(seed)
 
 
+@functools.cache  # every certificate compares with a seed problem: parse its file once
 def _seed(file: str):
     from fatigue_opt import paths
     from fatigue_opt.problems import load_problem
